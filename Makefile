@@ -1,0 +1,59 @@
+# snowkey: the two commands a newcomer runs are `make demo` and `make test`.
+# Each does its own set-up first (Debian packages, a Python venv in .venv, ONNX Runtime).
+
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+PIP := $(VENV)/bin/pip
+APT_PACKAGES := libhdf5-dev pkg-config
+# ONNX Runtime comes from PyPI's wheel; snowkey loads it dynamically (ort load-dynamic).
+ORT_LIB = $(shell ls $(VENV)/lib/python3*/site-packages/onnxruntime/capi/libonnxruntime.so.* 2>/dev/null | head -n 1)
+export ORT_DYLIB_PATH ?= $(ORT_LIB)
+export SNOWKEY_PYTHON := $(abspath $(PY))
+DEMO_OUT ?= demo-out
+
+.PHONY: setup apt venv build demo test test-rust test-python lint bench fuzz clean
+
+setup: apt venv
+
+apt:
+	@missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=; else SUDO=sudo; fi; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
+	fi
+
+venv: $(VENV)/.done
+
+$(VENV)/.done: py/requirements.txt
+	python3 -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q -r py/requirements.txt
+	touch $@
+
+build: setup
+	cargo build --release
+
+demo: build
+	ORT_DYLIB_PATH="$(ORT_LIB)" scripts/demo.sh $(DEMO_OUT)
+
+lint: setup
+	cargo fmt --check
+	cargo clippy --all-targets -- -D warnings
+
+test-rust: setup
+	ORT_DYLIB_PATH="$(ORT_LIB)" cargo test --all-targets
+
+test-python: setup
+	cargo build
+	ORT_DYLIB_PATH="$(ORT_LIB)" SNOWKEY_BIN=$(abspath target/debug/snowkey) $(PY) -m pytest -q py/tests
+
+test: lint test-rust test-python
+
+bench: setup
+	ORT_DYLIB_PATH="$(ORT_LIB)" cargo bench
+
+clean:
+	cargo clean
+	rm -rf $(VENV) $(DEMO_OUT)

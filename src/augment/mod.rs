@@ -1,0 +1,1 @@
+//! `augment`: see docs/architecture.md for what this module owns.

@@ -1,0 +1,1 @@
+//! `calib`: see docs/architecture.md for what this module owns.

@@ -1,0 +1,1 @@
+//! `depth`: see docs/architecture.md for what this module owns.

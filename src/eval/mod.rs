@@ -1,0 +1,1 @@
+//! `eval`: see docs/architecture.md for what this module owns.

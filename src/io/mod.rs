@@ -1,0 +1,75 @@
+//! Readers and writers of event files and images. Each codec lives in its own module behind
+//! [`EventSource`] / [`EventSink`]; [`open_events`] detects the format from content.
+
+pub mod dsec;
+
+use crate::events::{Events, SensorSize};
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+/// Errors of the io layer. Variants name the file and, where known, the object inside it.
+#[derive(Debug, Error)]
+pub enum IoError {
+    #[error("{path}: {source}")]
+    Os {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: HDF5 object `{object}`: {message}")]
+    Hdf5 {
+        path: PathBuf,
+        object: String,
+        message: String,
+    },
+    #[error("{path}: {message}")]
+    Format { path: PathBuf, message: String },
+    #[error("{path}: at byte {offset}: {message}")]
+    Corrupt {
+        path: PathBuf,
+        offset: u64,
+        message: String,
+    },
+    #[error("{path}: {message}")]
+    Unsupported { path: PathBuf, message: String },
+    #[error("{path}: {source}")]
+    Events {
+        path: PathBuf,
+        source: crate::events::EventsError,
+    },
+}
+
+impl IoError {
+    pub fn format(path: &Path, message: impl Into<String>) -> Self {
+        IoError::Format {
+            path: path.to_path_buf(),
+            message: message.into(),
+        }
+    }
+    pub fn os(path: &Path, source: std::io::Error) -> Self {
+        IoError::Os {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+}
+
+/// A streaming event reader. Call [`EventSource::sensor_size`] any time; call
+/// [`EventSource::next_batch`] until it returns `Ok(None)`. Batches are time-sorted and
+/// contiguous; memory is bounded by `max`.
+pub trait EventSource: Send {
+    /// The sensor size the file declares (or that was inferred / overridden), if any.
+    fn sensor_size(&self) -> Option<SensorSize>;
+    /// Next batch of at most `max` events, `Ok(None)` at the end of the stream.
+    fn next_batch(&mut self, max: usize) -> Result<Option<Events>, IoError>;
+    /// Events dropped by documented, counted repairs so far (e.g. outside the geometry).
+    fn dropped(&self) -> u64 {
+        0
+    }
+}
+
+/// A streaming event writer. Call [`EventSink::write`] with time-sorted batches, then
+/// [`EventSink::finish`]; a sink that is dropped without `finish` leaves no output file.
+pub trait EventSink {
+    fn write(&mut self, events: &Events) -> Result<(), IoError>;
+    fn finish(self: Box<Self>) -> Result<(), IoError>;
+}

@@ -1,0 +1,1 @@
+//! `recipe`: see docs/architecture.md for what this module owns.

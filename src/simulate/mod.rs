@@ -1,0 +1,1 @@
+//! `simulate`: see docs/architecture.md for what this module owns.

@@ -1,0 +1,1 @@
+//! `stats`: see docs/architecture.md for what this module owns.
