@@ -1,0 +1,136 @@
+//! Separable Gaussian blur with reflected borders (scipy's `mode="reflect"`: the edge
+//! sample is repeated, `d c b a | a b c d | d c b a`), kernel radius `ceil(4 sigma)`.
+
+use super::Grey;
+
+/// Normalised Gaussian taps `w[-r..=r]`, `r = ceil(4 sigma)`; `[1]` for `sigma <= 0`.
+pub fn gaussian_kernel(sigma: f64) -> Vec<f64> {
+    if sigma.is_nan() || sigma <= 0.0 {
+        return vec![1.0];
+    }
+    let r = (4.0 * sigma).ceil() as i64;
+    let mut k: Vec<f64> = (-r..=r)
+        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp())
+        .collect();
+    let s: f64 = k.iter().sum();
+    k.iter_mut().for_each(|v| *v /= s);
+    k
+}
+
+/// Index `i` (any integer) reflected into `[0, n)`, half-sample symmetric.
+#[inline]
+fn reflect(i: i64, n: usize) -> usize {
+    let n = n as i64;
+    let m = i.rem_euclid(2 * n);
+    (if m < n { m } else { 2 * n - 1 - m }) as usize
+}
+
+/// 1-D symmetric convolution of `pad` (length `out.len() + 2r`) into `out`.
+#[inline]
+fn convolve_row(pad: &[f64], half: &[f64], out: &mut [f64]) {
+    let r = half.len() - 1;
+    for (x, o) in out.iter_mut().enumerate() {
+        let c = x + r;
+        let mut acc = half[0] * pad[c];
+        for (j, &w) in half.iter().enumerate().skip(1) {
+            acc += w * (pad[c - j] + pad[c + j]);
+        }
+        *o = acc;
+    }
+}
+
+/// Gaussian blur of a grey plane (f64 throughout).
+pub fn gaussian_blur(img: &Grey, sigma: f64) -> Grey {
+    let k = gaussian_kernel(sigma);
+    let r = k.len() / 2;
+    let half = &k[r..];
+    let (w, h) = (img.width, img.height);
+    if w == 0 || h == 0 || r == 0 {
+        return img.clone();
+    }
+    // Horizontal pass.
+    let mut tmp = vec![0.0; w * h];
+    let mut pad = vec![0.0; w + 2 * r];
+    for y in 0..h {
+        let row = &img.data[y * w..(y + 1) * w];
+        for (i, p) in pad.iter_mut().enumerate() {
+            *p = row[reflect(i as i64 - r as i64, w)];
+        }
+        convolve_row(&pad, half, &mut tmp[y * w..(y + 1) * w]);
+    }
+    // Vertical pass, row by row (cache friendly): out[y] = sum_j w_j (tmp[y-j] + tmp[y+j]).
+    let mut out = vec![0.0; w * h];
+    for y in 0..h {
+        let o = &mut out[y * w..(y + 1) * w];
+        let c = &tmp[y * w..(y + 1) * w];
+        for (v, &t) in o.iter_mut().zip(c) {
+            *v = half[0] * t;
+        }
+        for (j, &wj) in half.iter().enumerate().skip(1) {
+            let a = reflect(y as i64 - j as i64, h);
+            let b = reflect(y as i64 + j as i64, h);
+            let ra = &tmp[a * w..(a + 1) * w];
+            let rb = &tmp[b * w..(b + 1) * w];
+            for ((v, &p), &q) in o.iter_mut().zip(ra).zip(rb) {
+                *v += wj * (p + q);
+            }
+        }
+    }
+    Grey {
+        width: w,
+        height: h,
+        data: out,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Direct 2-D evaluation of the same definition, for comparison.
+    fn naive(img: &Grey, sigma: f64) -> Vec<f64> {
+        let k = gaussian_kernel(sigma);
+        let r = (k.len() / 2) as i64;
+        let (w, h) = (img.width, img.height);
+        let mut out = vec![0.0; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let mut acc = 0.0;
+                for dy in -r..=r {
+                    for dx in -r..=r {
+                        let yy = reflect(y as i64 + dy, h);
+                        let xx = reflect(x as i64 + dx, w);
+                        acc += k[(dy + r) as usize] * k[(dx + r) as usize] * img.data[yy * w + xx];
+                    }
+                }
+                out[y * w + x] = acc;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn separable_equals_direct_and_preserves_constants() {
+        let data: Vec<f64> = (0..7 * 5).map(|i| ((i * 37) % 11) as f64 / 10.0).collect();
+        let img = Grey {
+            width: 7,
+            height: 5,
+            data,
+        };
+        // Radius 8 is larger than the image: reflection wraps more than once.
+        let fast = gaussian_blur(&img, 2.0);
+        let slow = naive(&img, 2.0);
+        for (a, b) in fast.data.iter().zip(&slow) {
+            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+        }
+        let flat = gaussian_blur(&Grey::filled(9, 4, 0.3), 15.0);
+        assert!(flat.data.iter().all(|v| (v - 0.3).abs() < 1e-12));
+        assert_eq!(gaussian_kernel(15.0).len(), 121);
+    }
+
+    #[test]
+    fn reflect_is_half_sample_symmetric() {
+        let idx: Vec<usize> = (-4..8).map(|i| reflect(i, 4)).collect();
+        assert_eq!(idx, vec![3, 2, 1, 0, 0, 1, 2, 3, 3, 2, 1, 0]);
+    }
+}

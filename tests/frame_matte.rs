@@ -1,0 +1,46 @@
+//! The coverage matte is the compositor's presence code, encoded exactly as §5 says.
+
+use snowkey::composite::presence::{covered_us, PresenceParams};
+use snowkey::events::{Events, Micros, SensorSize};
+use snowkey::render;
+
+fn snow_events() -> Events {
+    let mut e = Events::new();
+    // A flake passing pixel (1, 0): ON at 1000, OFF at 4000; a lone event at (2, 1).
+    e.push(1, 0, 1000, 1);
+    e.push(2, 1, 2500, 1);
+    e.push(1, 0, 4000, 0);
+    e
+}
+
+#[test]
+fn matte_equals_presence_coverage() {
+    let size = SensorSize::new(4, 3);
+    let snow = snow_events();
+    let p = PresenceParams::default();
+    let (t0, t1) = (Micros(0), Micros(6000));
+    let m = render::coverage_matte(&snow, size, t0, t1, p).unwrap();
+    let want = covered_us(&snow, size, t0, t1, p);
+    assert_eq!(m.covered_us, want);
+    let t = 6000u64;
+    let enc: Vec<u16> = want
+        .iter()
+        .map(|&c| ((2 * c as u64 * 65535 + t) / (2 * t)) as u16)
+        .collect();
+    assert_eq!(m.to_u16(), enc);
+    let mask: Vec<u8> = want.iter().map(|&c| if c > 0 { 255 } else { 0 }).collect();
+    assert_eq!(m.mask(0.0), mask);
+}
+
+#[test]
+fn empty_exposure_is_an_error() {
+    let e = render::coverage_matte(
+        &snow_events(),
+        SensorSize::new(4, 3),
+        Micros(10),
+        Micros(10),
+        PresenceParams::default(),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("t1 > t0"), "{e}");
+}
