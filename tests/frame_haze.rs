@@ -1,4 +1,5 @@
 //! Haze, brightness and the snowy image equal their formulas per pixel on random inputs.
+#![allow(clippy::needless_range_loop)]
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
