@@ -2,6 +2,7 @@
 //! [`EventSource`] / [`EventSink`]; [`open_events`] detects the format from content.
 
 pub mod dsec;
+pub mod evsnow_h5;
 pub mod images;
 
 use crate::events::{Events, SensorSize};

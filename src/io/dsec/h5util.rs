@@ -1,0 +1,471 @@
+//! Small HDF5 helpers shared by the DSEC and EVSnow codecs: error mapping, integer dtype
+//! dispatch with range-checked widening, filter checks.
+
+use crate::io::IoError;
+use hdf5::types::{IntSize, TypeDescriptor};
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+/// Build an [`IoError::Hdf5`] naming the file and the object.
+pub(crate) fn h5err(path: &Path, object: &str, message: impl Into<String>) -> IoError {
+    IoError::Hdf5 {
+        path: path.to_path_buf(),
+        object: object.to_string(),
+        message: message.into(),
+    }
+}
+
+/// Well-known HDF5 filter ids and the plugin that provides them.
+fn filter_name(id: i32) -> &'static str {
+    match id {
+        1 => "deflate (gzip)",
+        2 => "shuffle",
+        3 => "fletcher32",
+        4 => "szip",
+        5 => "nbit",
+        6 => "scaleoffset",
+        307 => "bzip2",
+        32000 => "lzf",
+        32001 => "blosc",
+        32004 => "lz4",
+        32008 => "bitshuffle",
+        32013 => "zfp",
+        32015 => "zstd",
+        32017 => "sz",
+        32026 => "blosc2",
+        0x8ECF => "ECF (Prophesee Metavision)",
+        _ => "unknown filter",
+    }
+}
+
+/// Fail with a clear message when a dataset needs a filter this HDF5 cannot decode.
+pub(crate) fn check_filters(path: &Path, object: &str, ds: &hdf5::Dataset) -> Result<(), IoError> {
+    for f in ds.filters() {
+        let id = f.id();
+        if !hdf5::filters::Filter::get_info(id).decode_enabled {
+            let hint = if id == 0x8ECF {
+                "no open implementation exists; convert the recording to RAW with Metavision \
+                 and read that instead"
+                    .to_string()
+            } else {
+                "install the plugin (`pip install hdf5plugin`) and point HDF5 at it: \
+                 export HDF5_PLUGIN_PATH=$(python3 -c 'import hdf5plugin; \
+                 print(hdf5plugin.PLUGIN_PATH)')"
+                    .to_string()
+            };
+            return Err(h5err(
+                path,
+                object,
+                format!(
+                    "compressed with HDF5 filter {id} ({}), which is not available ({hint})",
+                    filter_name(id)
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Integer storage type of a dataset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum IntType {
+    U8,
+    U16,
+    U32,
+    U64,
+    I8,
+    I16,
+    I32,
+    I64,
+}
+
+impl IntType {
+    pub(crate) fn name(self) -> &'static str {
+        match self {
+            IntType::U8 => "uint8",
+            IntType::U16 => "uint16",
+            IntType::U32 => "uint32",
+            IntType::U64 => "uint64",
+            IntType::I8 => "int8",
+            IntType::I16 => "int16",
+            IntType::I32 => "int32",
+            IntType::I64 => "int64",
+        }
+    }
+}
+
+/// The integer type of a dataset, or an error naming what it is instead.
+pub(crate) fn int_type(path: &Path, object: &str, ds: &hdf5::Dataset) -> Result<IntType, IoError> {
+    let desc = ds
+        .dtype()
+        .and_then(|d| d.to_descriptor())
+        .map_err(|e| h5err(path, object, format!("cannot read the datatype: {e}")))?;
+    Ok(match desc {
+        TypeDescriptor::Unsigned(IntSize::U1) => IntType::U8,
+        TypeDescriptor::Unsigned(IntSize::U2) => IntType::U16,
+        TypeDescriptor::Unsigned(IntSize::U4) => IntType::U32,
+        TypeDescriptor::Unsigned(IntSize::U8) => IntType::U64,
+        TypeDescriptor::Integer(IntSize::U1) => IntType::I8,
+        TypeDescriptor::Integer(IntSize::U2) => IntType::I16,
+        TypeDescriptor::Integer(IntSize::U4) => IntType::I32,
+        TypeDescriptor::Integer(IntSize::U8) => IntType::I64,
+        TypeDescriptor::Boolean => IntType::U8,
+        other => {
+            return Err(h5err(
+                path,
+                object,
+                format!("has datatype {other:?}; an integer datatype is required"),
+            ))
+        }
+    })
+}
+
+/// A 1-D integer dataset opened for range-checked reads.
+#[derive(Debug, Clone)]
+pub(crate) struct IntColumn {
+    pub ds: hdf5::Dataset,
+    pub ty: IntType,
+    pub len: u64,
+    pub object: String,
+}
+
+impl IntColumn {
+    /// Open `object` in `file`, requiring a 1-D integer dataset with available filters.
+    pub(crate) fn open(path: &Path, file: &hdf5::Group, object: &str) -> Result<Self, IoError> {
+        if !link_exists(file, object) {
+            return Err(h5err(
+                path,
+                object,
+                "missing (this is not a DSEC events file?)",
+            ));
+        }
+        let ds = file
+            .dataset(object)
+            .map_err(|e| h5err(path, object, format!("cannot open as a dataset: {e}")))?;
+        let shape = ds.shape();
+        if shape.len() != 1 {
+            return Err(h5err(
+                path,
+                object,
+                format!("has shape {shape:?}; a 1-D dataset is required"),
+            ));
+        }
+        let ty = int_type(path, object, &ds)?;
+        check_filters(path, object, &ds)?;
+        Ok(Self {
+            ds,
+            ty,
+            len: shape[0] as u64,
+            object: object.to_string(),
+        })
+    }
+
+    /// Read `[r.start, r.end)` converting each value with `conv`; a value `conv` rejects
+    /// gives an error naming the dataset, the index and the allowed range in `what`.
+    pub(crate) fn read_conv<T>(
+        &self,
+        path: &Path,
+        r: Range<u64>,
+        what: &str,
+        conv: impl Fn(i128) -> Option<T>,
+    ) -> Result<Vec<T>, IoError> {
+        macro_rules! go {
+            ($s:ty) => {{
+                let v = self.read_native::<$s>(path, r.clone())?;
+                let mut out = Vec::with_capacity(v.len());
+                for (i, &a) in v.iter().enumerate() {
+                    match conv(a as i128) {
+                        Some(b) => out.push(b),
+                        None => {
+                            return Err(h5err(
+                                path,
+                                &self.object,
+                                format!(
+                                    "value {a} at index {} is out of range ({what})",
+                                    r.start + i as u64
+                                ),
+                            ))
+                        }
+                    }
+                }
+                out
+            }};
+        }
+        Ok(match self.ty {
+            IntType::U8 => go!(u8),
+            IntType::U16 => go!(u16),
+            IntType::U32 => go!(u32),
+            IntType::U64 => go!(u64),
+            IntType::I8 => go!(i8),
+            IntType::I16 => go!(i16),
+            IntType::I32 => go!(i32),
+            IntType::I64 => go!(i64),
+        })
+    }
+
+    /// Read `[r.start, r.end)` in the storage type `S` (must match `self.ty`).
+    pub(crate) fn read_native<S: hdf5::H5Type>(
+        &self,
+        path: &Path,
+        r: Range<u64>,
+    ) -> Result<Vec<S>, IoError> {
+        if r.end > self.len || r.start > r.end {
+            return Err(h5err(
+                path,
+                &self.object,
+                format!(
+                    "read of [{}, {}) outside its {} elements",
+                    r.start, r.end, self.len
+                ),
+            ));
+        }
+        if r.start == r.end {
+            return Ok(Vec::new());
+        }
+        let sel = r.start as usize..r.end as usize;
+        self.ds
+            .read_slice_1d::<S, _>(sel)
+            .map(|a| a.into_raw_vec_and_offset().0)
+            .map_err(|e| {
+                h5err(
+                    path,
+                    &self.object,
+                    format!(
+                        "reading elements [{}, {}) failed: {e} (the file may be truncated or \
+                         corrupt)",
+                        r.start, r.end
+                    ),
+                )
+            })
+    }
+}
+
+/// Whether a (possibly nested) link exists, without HDF5 errors for missing parents.
+pub(crate) fn link_exists(g: &hdf5::Group, object: &str) -> bool {
+    let mut cur = String::new();
+    for part in object.split('/').filter(|s| !s.is_empty()) {
+        if !cur.is_empty() {
+            cur.push('/');
+        }
+        cur.push_str(part);
+        if !g.link_exists(&cur) {
+            return false;
+        }
+    }
+    !cur.is_empty()
+}
+
+/// Open an HDF5 file for reading, mapping failures (missing, truncated, not HDF5) to
+/// errors naming the file.
+pub(crate) fn open_file(path: &Path, chunk_cache_bytes: usize) -> Result<hdf5::File, IoError> {
+    if let Err(e) = std::fs::metadata(path) {
+        return Err(IoError::os(path, e));
+    }
+    hdf5::File::with_options()
+        .with_fapl(|p| p.chunk_cache(1021, chunk_cache_bytes, 1.0))
+        .open(path)
+        .map_err(|e| {
+            h5err(
+                path,
+                "/",
+                format!("cannot open as HDF5: {e} (the file is truncated, corrupt or not HDF5)"),
+            )
+        })
+}
+
+/// Read a column as `u16` (x, y), widening/narrowing any integer type with a range check.
+pub(crate) fn read_u16(path: &Path, c: &IntColumn, r: Range<u64>) -> Result<Vec<u16>, IoError> {
+    if c.ty == IntType::U16 {
+        return c.read_native::<u16>(path, r);
+    }
+    c.read_conv(path, r, "must fit 0..=65535", |v| u16::try_from(v).ok())
+}
+
+/// Read a polarity column as `u8`: values 0/1, or -1/1 (-1 mapped to 0).
+pub(crate) fn read_polarity(path: &Path, c: &IntColumn, r: Range<u64>) -> Result<Vec<u8>, IoError> {
+    let v = if c.ty == IntType::U8 {
+        c.read_native::<u8>(path, r.clone())?
+    } else {
+        c.read_conv(
+            path,
+            r.clone(),
+            "polarity must be 0, 1 or -1",
+            |v| match v {
+                -1 | 0 => Some(0u8),
+                1 => Some(1u8),
+                _ => None,
+            },
+        )?
+    };
+    if let Some(i) = v.iter().position(|&p| p > 1) {
+        return Err(h5err(
+            path,
+            &c.object,
+            format!(
+                "value {} at index {} is not a polarity (0 = OFF, 1 = ON)",
+                v[i],
+                r.start + i as u64
+            ),
+        ));
+    }
+    Ok(v)
+}
+
+/// Read a column as `u8` labels (any integer type, 0..=255).
+pub(crate) fn read_u8(path: &Path, c: &IntColumn, r: Range<u64>) -> Result<Vec<u8>, IoError> {
+    if c.ty == IntType::U8 {
+        return c.read_native::<u8>(path, r);
+    }
+    c.read_conv(path, r, "must fit 0..=255", |v| u8::try_from(v).ok())
+}
+
+/// Read a time column and add `offset`, giving absolute `i64` microseconds.
+pub(crate) fn read_time(
+    path: &Path,
+    c: &IntColumn,
+    r: Range<u64>,
+    offset: i64,
+) -> Result<Vec<i64>, IoError> {
+    match c.ty {
+        IntType::U32 => {
+            let v = c.read_native::<u32>(path, r)?;
+            // u32 + i64 offset: the checked range at open makes this exact for every offset
+            // with |offset| < 2^62.
+            Ok(v.into_iter().map(|t| t as i64 + offset).collect())
+        }
+        IntType::I64 if offset == 0 => c.read_native::<i64>(path, r),
+        _ => c.read_conv(path, r, "time + t_offset must fit in i64", |v| {
+            i64::try_from(v + offset as i128).ok()
+        }),
+    }
+}
+
+/// Compression of a dataset written by snowkey.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Compression {
+    /// Blosc (filter 32001) with zstd and byte shuffle at this level: DSEC's own filter.
+    BloscZstd(u8),
+    /// gzip at this level: readable by any HDF5 without plugins.
+    Deflate(u8),
+}
+
+/// A resizable, chunked 1-D dataset fed in pieces; writes whole chunks as they fill.
+pub(crate) struct ColumnWriter<T> {
+    ds: hdf5::Dataset,
+    buf: Vec<T>,
+    chunk: usize,
+    written: u64,
+    object: String,
+}
+
+impl<T: hdf5::H5Type + Copy> ColumnWriter<T> {
+    pub(crate) fn create(
+        path: &Path,
+        parent: &hdf5::Group,
+        name: &str,
+        object: &str,
+        chunk: usize,
+        comp: Compression,
+    ) -> Result<Self, IoError> {
+        let chunk = chunk.max(1);
+        let b = parent.new_dataset::<T>().chunk(chunk).shape(0..);
+        let b = match comp {
+            Compression::BloscZstd(level) => b.blosc_zstd(level, true),
+            Compression::Deflate(level) => b.deflate(level),
+        };
+        let ds = b
+            .create(name)
+            .map_err(|e| h5err(path, object, format!("cannot create: {e}")))?;
+        Ok(Self {
+            ds,
+            buf: Vec::with_capacity(chunk),
+            chunk,
+            written: 0,
+            object: object.to_string(),
+        })
+    }
+
+    /// Number of values pushed so far.
+    pub(crate) fn len(&self) -> u64 {
+        self.written + self.buf.len() as u64
+    }
+
+    pub(crate) fn extend(&mut self, path: &Path, v: &[T]) -> Result<(), IoError> {
+        let mut rest = v;
+        while !rest.is_empty() {
+            let take = (self.chunk - self.buf.len()).min(rest.len());
+            self.buf.extend_from_slice(&rest[..take]);
+            rest = &rest[take..];
+            if self.buf.len() == self.chunk {
+                self.flush(path)?;
+            }
+        }
+        Ok(())
+    }
+
+    pub(crate) fn push(&mut self, path: &Path, v: T) -> Result<(), IoError> {
+        self.buf.push(v);
+        if self.buf.len() == self.chunk {
+            self.flush(path)?;
+        }
+        Ok(())
+    }
+
+    /// Write the buffered values (also a partial chunk).
+    pub(crate) fn flush(&mut self, path: &Path) -> Result<(), IoError> {
+        if self.buf.is_empty() {
+            return Ok(());
+        }
+        let a = self.written as usize;
+        let b = a + self.buf.len();
+        self.ds
+            .resize(b)
+            .and_then(|()| self.ds.write_slice(&self.buf[..], a..b))
+            .map_err(|e| h5err(path, &self.object, format!("writing failed: {e}")))?;
+        self.written = b as u64;
+        self.buf.clear();
+        Ok(())
+    }
+}
+
+/// Output written under a temporary name in the target folder; [`TempOutput::persist`]
+/// renames it into place, dropping it deletes it.
+pub(crate) struct TempOutput {
+    tmp: tempfile::TempPath,
+    path: PathBuf,
+}
+
+impl TempOutput {
+    pub(crate) fn new(path: &Path) -> Result<Self, IoError> {
+        let dir = match path.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "out".into());
+        let tmp = tempfile::Builder::new()
+            .prefix(&format!(".{name}."))
+            .suffix(".partial")
+            .tempfile_in(&dir)
+            .map_err(|e| IoError::os(path, e))?
+            .into_temp_path();
+        Ok(Self {
+            tmp,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// The temporary path to write to.
+    pub(crate) fn tmp_path(&self) -> &Path {
+        &self.tmp
+    }
+
+    pub(crate) fn persist(self) -> Result<(), IoError> {
+        let path = self.path;
+        self.tmp
+            .persist(&path)
+            .map_err(|e| IoError::os(&path, e.error))
+    }
+}

@@ -1,0 +1,14 @@
+//! DSEC sequences (uzh-rpg/DSEC): `events.h5` (Blosc), `rectify_map.h5`, frames,
+//! timestamps, exposures, disparity. Windowed reads go through `ms_to_idx` and never load
+//! the whole file. See `docs/dsec-io.md`.
+
+pub(crate) mod h5util;
+mod reader;
+mod rectify;
+mod sequence;
+mod writer;
+
+pub use reader::{DsecEventFile, DsecSource, DsecSummary, DSEC_SENSOR};
+pub use rectify::{read_rectify_map, rectify, write_rectify_map, RectifyMap};
+pub use sequence::{read_disparity_png, DsecSequence, Exposure};
+pub use writer::{DsecWriteOptions, DsecWriter};

@@ -1,0 +1,218 @@
+//! Writing DSEC `events.h5` as a stream: resizable chunked Blosc-zstd datasets,
+//! `ms_to_idx` built incrementally, temp name renamed into place on `finish`.
+
+use super::h5util::{h5err, ColumnWriter, Compression, TempOutput};
+use crate::events::Events;
+use crate::io::{EventSink, IoError};
+use std::path::{Path, PathBuf};
+
+/// Options of [`DsecWriter`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DsecWriteOptions {
+    /// `t_offset` in µs; `None` takes the first event's time (0 for an empty stream).
+    pub t_offset: Option<i64>,
+    /// Also write `events/label` (u8), one per event; every `write` must then pass labels.
+    pub with_label: bool,
+    /// Chunk length (elements) of the event datasets; DSEC uses 16384.
+    pub chunk: usize,
+    /// Blosc zstd compression level (0..=9), with byte shuffle.
+    pub zstd_level: u8,
+}
+
+impl Default for DsecWriteOptions {
+    fn default() -> Self {
+        Self {
+            t_offset: None,
+            with_label: false,
+            chunk: 16384,
+            zstd_level: 5,
+        }
+    }
+}
+
+/// Streaming writer of a DSEC-layout `events.h5`. Memory is bounded by one chunk per
+/// dataset. Dropping it without [`DsecWriter::finish`] leaves no file behind.
+pub struct DsecWriter {
+    path: PathBuf,
+    opts: DsecWriteOptions,
+    x: ColumnWriter<u16>,
+    y: ColumnWriter<u16>,
+    t: ColumnWriter<u32>,
+    p: ColumnWriter<u8>,
+    label: Option<ColumnWriter<u8>>,
+    ms_to_idx: ColumnWriter<u64>,
+    t_offset: Option<i64>,
+    last_t: Option<i64>,
+    file: hdf5::File,
+    // Declared last: dropped after the HDF5 handles are closed.
+    out: TempOutput,
+}
+
+impl DsecWriter {
+    /// Start writing `path` (through a temporary file in the same folder).
+    pub fn create(path: impl AsRef<Path>, opts: DsecWriteOptions) -> Result<Self, IoError> {
+        let path = path.as_ref();
+        if opts.zstd_level > 9 {
+            return Err(IoError::format(path, "zstd level must be 0..=9"));
+        }
+        let out = TempOutput::new(path)?;
+        let file = hdf5::File::create(out.tmp_path())
+            .map_err(|e| h5err(path, "/", format!("cannot create: {e}")))?;
+        let g = file
+            .create_group("events")
+            .map_err(|e| h5err(path, "events", format!("cannot create: {e}")))?;
+        let comp = Compression::BloscZstd(opts.zstd_level);
+        let c = opts.chunk;
+        let label = if opts.with_label {
+            Some(ColumnWriter::create(
+                path,
+                &g,
+                "label",
+                "events/label",
+                c,
+                comp,
+            )?)
+        } else {
+            None
+        };
+        Ok(Self {
+            path: path.to_path_buf(),
+            opts,
+            x: ColumnWriter::create(path, &g, "x", "events/x", c, comp)?,
+            y: ColumnWriter::create(path, &g, "y", "events/y", c, comp)?,
+            t: ColumnWriter::create(path, &g, "t", "events/t", c, comp)?,
+            p: ColumnWriter::create(path, &g, "p", "events/p", c, comp)?,
+            label,
+            ms_to_idx: ColumnWriter::create(path, &file, "ms_to_idx", "ms_to_idx", 4096, comp)?,
+            t_offset: opts.t_offset,
+            last_t: None,
+            file,
+            out,
+        })
+    }
+
+    /// Events written so far.
+    pub fn len(&self) -> u64 {
+        self.t.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Append a time-sorted batch (continuing the previous one), with one label per event
+    /// when the writer was created `with_label`.
+    pub fn write(&mut self, ev: &Events, labels: Option<&[u8]>) -> Result<(), IoError> {
+        self.check_batch(ev, labels)?;
+        let Some(&first) = ev.t.first() else {
+            return Ok(());
+        };
+        let off = *self.t_offset.get_or_insert(first);
+        let base = self.len();
+        let mut rel = Vec::with_capacity(ev.len());
+        for (i, &t) in ev.t.iter().enumerate() {
+            let r = t - off;
+            let Ok(r32) = u32::try_from(r) else {
+                return Err(h5err(
+                    &self.path,
+                    "events/t",
+                    format!(
+                        "event at {t} µs is {r} µs from t_offset {off} µs, outside the u32 \
+                         range DSEC stores (split the stream or choose another t_offset)"
+                    ),
+                ));
+            };
+            // ms_to_idx[ms] = first index with t >= ms * 1000 (searchsorted left).
+            while (self.ms_to_idx.len() as i64) * 1000 <= r {
+                self.ms_to_idx.push(&self.path, base + i as u64)?;
+            }
+            rel.push(r32);
+        }
+        self.x.extend(&self.path, &ev.x)?;
+        self.y.extend(&self.path, &ev.y)?;
+        self.t.extend(&self.path, &rel)?;
+        self.p.extend(&self.path, &ev.p)?;
+        if let (Some(l), Some(v)) = (self.label.as_mut(), labels) {
+            l.extend(&self.path, v)?;
+        }
+        self.last_t = ev.t.last().copied();
+        Ok(())
+    }
+
+    fn check_batch(&self, ev: &Events, labels: Option<&[u8]>) -> Result<(), IoError> {
+        let path = &self.path;
+        ev.validate_sorted()
+            .map_err(|e| h5err(path, "events", format!("input: {e}")))?;
+        if let (Some(prev), Some(&first)) = (self.last_t, ev.t.first()) {
+            if first < prev {
+                return Err(h5err(
+                    path,
+                    "events/t",
+                    format!("input goes back in time across batches ({first} µs after {prev} µs)"),
+                ));
+            }
+        }
+        match (self.opts.with_label, labels) {
+            (true, Some(l)) if l.len() != ev.len() => Err(h5err(
+                path,
+                "events/label",
+                format!("{} labels for {} events", l.len(), ev.len()),
+            )),
+            (true, None) => Err(h5err(
+                path,
+                "events/label",
+                "the writer was created with labels; pass one label per event",
+            )),
+            (false, Some(_)) => Err(h5err(
+                path,
+                "events/label",
+                "labels given but the writer was created without `with_label`",
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    /// Flush everything, write `t_offset`, close and rename into place.
+    pub fn finish(mut self) -> Result<(), IoError> {
+        let path = self.path.clone();
+        self.x.flush(&path)?;
+        self.y.flush(&path)?;
+        self.t.flush(&path)?;
+        self.p.flush(&path)?;
+        if let Some(l) = self.label.as_mut() {
+            l.flush(&path)?;
+        }
+        self.ms_to_idx.flush(&path)?;
+        let off = self.t_offset.unwrap_or(0);
+        self.file
+            .new_dataset::<i64>()
+            .create("t_offset")
+            .and_then(|d| d.write_scalar(&off))
+            .map_err(|e| h5err(&path, "t_offset", format!("cannot write: {e}")))?;
+        let DsecWriter {
+            x,
+            y,
+            t,
+            p,
+            label,
+            ms_to_idx,
+            file,
+            out,
+            ..
+        } = self;
+        drop((x, y, t, p, label, ms_to_idx));
+        file.close()
+            .map_err(|e| h5err(&path, "/", format!("closing failed: {e}")))?;
+        out.persist()
+    }
+}
+
+impl EventSink for DsecWriter {
+    fn write(&mut self, events: &Events) -> Result<(), IoError> {
+        DsecWriter::write(self, events, None)
+    }
+
+    fn finish(self: Box<Self>) -> Result<(), IoError> {
+        DsecWriter::finish(*self)
+    }
+}
