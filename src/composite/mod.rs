@@ -1,4 +1,262 @@
 //! Presence intervals, the contrast and overlap rules of Algorithm 2, and the streaming merge
 //! (spec/compositing.md §4–§6).
+//!
+//! - [`presence`]: the occluded intervals `P(x, y)` and the coverage matte ([`covered_us`]).
+//! - [`rules`]: occluded luminance, contrast rule, polarity, thinning uniforms.
+//! - [`stream`]: [`Compositor`], the streaming operator (bounded look-ahead `max(w, m)`).
+//! - [`composite`]: the in-memory entry point (the same operator fed in one batch).
 
 pub mod presence;
+pub mod rules;
+pub mod stream;
+
+pub use presence::{coverage_matte, coverage_to_u16, covered_us, PresenceParams};
+pub use rules::{thinning_uniform, Blend, Polarity, ThinningKey};
+pub use stream::Compositor;
+
+use crate::events::{Events, EventsError, Micros, SensorSize};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Errors of the compositor. Variants name the input, parameter or pixel concerned.
+#[derive(Debug, Error, PartialEq)]
+pub enum CompositeError {
+    #[error("{what}: has {got} values, expected {expected} ({size} frame); give one value per pixel of the luminance image")]
+    FrameSize {
+        what: &'static str,
+        size: SensorSize,
+        expected: usize,
+        got: usize,
+    },
+    #[error("{what}: value {value} at pixel ({x}, {y}) is outside [0, 1]")]
+    FrameValue {
+        what: &'static str,
+        x: usize,
+        y: usize,
+        value: f64,
+    },
+    #[error("parameter `{key}` = {value}: {reason}")]
+    Param {
+        key: &'static str,
+        value: String,
+        reason: &'static str,
+    },
+    #[error("{stream} stream: {source}")]
+    Stream {
+        stream: &'static str,
+        source: EventsError,
+    },
+    #[error("{stream} stream: events pushed after the stream was finished")]
+    AfterFinish { stream: &'static str },
+}
+
+/// The image side the event rules need, per pixel of the target frame (row-major).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    pub size: SensorSize,
+    /// Hazy luminance `L_haze` in [0, 1].
+    pub luminance: Vec<f64>,
+    /// Snow brightness `b` in [0, 1].
+    pub brightness: Vec<f64>,
+    /// Keep probability `k` of haze thinning, in [0, 1] (needed when thinning is on).
+    pub keep_probability: Option<Vec<f64>>,
+}
+
+impl Frame {
+    /// A frame with the same brightness everywhere.
+    pub fn uniform_brightness(size: SensorSize, luminance: Vec<f64>, b: f64) -> Self {
+        Self {
+            size,
+            brightness: vec![b; size.pixels()],
+            luminance,
+            keep_probability: None,
+        }
+    }
+
+    /// Check sizes and value ranges.
+    pub fn validate(&self) -> Result<(), CompositeError> {
+        let n = self.size.pixels();
+        let mut planes = vec![
+            ("luminance", &self.luminance),
+            ("brightness", &self.brightness),
+        ];
+        if let Some(k) = &self.keep_probability {
+            planes.push(("keep probability", k));
+        }
+        for (what, v) in planes {
+            if v.len() != n {
+                return Err(CompositeError::FrameSize {
+                    what,
+                    size: self.size,
+                    expected: n,
+                    got: v.len(),
+                });
+            }
+            if let Some(i) = v.iter().position(|&a| !(0.0..=1.0).contains(&a)) {
+                let w = self.size.width as usize;
+                return Err(CompositeError::FrameValue {
+                    what,
+                    x: i % w,
+                    y: i / w,
+                    value: v[i],
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Parameters of the merge (§6), with the spec's defaults.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CompositeParams {
+    /// `C`, default 0.2.
+    pub contrast: f64,
+    /// `w`, default 500 µs.
+    pub overlap_window_us: i64,
+    /// `m`, default 10000 µs.
+    pub max_occlusion_us: i64,
+    /// Opacity, default 1.0 here (the §8 command's default; recipes default to 0.9).
+    pub alpha: f64,
+    pub blend: Blend,
+    pub polarity: Polarity,
+    /// `r`, 0 = off.
+    pub refractory_us: i64,
+    /// Haze thinning: the seeded stream of the sample (needs `Frame::keep_probability`).
+    pub thinning: Option<ThinningKey>,
+}
+
+impl Default for CompositeParams {
+    fn default() -> Self {
+        Self {
+            contrast: 0.2,
+            overlap_window_us: 500,
+            max_occlusion_us: 10_000,
+            alpha: 1.0,
+            blend: Blend::Over,
+            polarity: Polarity::Recorded,
+            refractory_us: 0,
+            thinning: None,
+        }
+    }
+}
+
+impl CompositeParams {
+    pub fn presence(&self) -> PresenceParams {
+        PresenceParams {
+            overlap_window: Micros(self.overlap_window_us),
+            max_occlusion: Micros(self.max_occlusion_us),
+        }
+    }
+
+    /// Check ranges: windows > 0, `C >= 0`, `alpha` in [0, 1], `r >= 0`.
+    pub fn validate(&self) -> Result<(), CompositeError> {
+        let bad = |key, value: String, reason| Err(CompositeError::Param { key, value, reason });
+        if self.overlap_window_us <= 0 {
+            return bad(
+                "overlap_window_us",
+                self.overlap_window_us.to_string(),
+                "must be > 0 µs",
+            );
+        }
+        if self.max_occlusion_us <= 0 {
+            return bad(
+                "max_occlusion_us",
+                self.max_occlusion_us.to_string(),
+                "must be > 0 µs",
+            );
+        }
+        if !(self.contrast >= 0.0 && self.contrast.is_finite()) {
+            return bad(
+                "contrast",
+                self.contrast.to_string(),
+                "must be a finite number >= 0",
+            );
+        }
+        if !(0.0..=1.0).contains(&self.alpha) {
+            return bad("alpha", self.alpha.to_string(), "must be in [0, 1]");
+        }
+        if self.refractory_us < 0 {
+            return bad(
+                "refractory_us",
+                self.refractory_us.to_string(),
+                "must be >= 0 µs (0 = off)",
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Kept and dropped events per source. `background_dropped` counts every dropped background
+/// event (occluded or thinned, `background_thinned` of them by thinning only);
+/// `snow_dropped` counts every dropped snow event (`snow_refractory` of them by the
+/// refractory filter, the rest by the contrast rule).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Counts {
+    pub background_kept: u64,
+    pub background_dropped: u64,
+    pub snow_kept: u64,
+    pub snow_dropped: u64,
+    pub snow_refractory: u64,
+    pub background_thinned: u64,
+}
+
+/// Labels of output events.
+pub const LABEL_BACKGROUND: u8 = 0;
+pub const LABEL_SNOW: u8 = 1;
+
+/// Merged output: events sorted by `t` (background first at equal `t`), their labels and
+/// the counts.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Composited {
+    pub events: Events,
+    /// 0 background, 1 snow.
+    pub labels: Vec<u8>,
+    pub counts: Counts,
+}
+
+impl Composited {
+    pub fn with_capacity(n: usize) -> Self {
+        Self {
+            events: Events::with_capacity(n),
+            labels: Vec::with_capacity(n),
+            counts: Counts::default(),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.labels.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.labels.is_empty()
+    }
+
+    #[inline]
+    pub(crate) fn push(&mut self, x: u16, y: u16, t: i64, p: u8, label: u8) {
+        self.events.push(x, y, t, p);
+        self.labels.push(label);
+    }
+
+    /// Forget the events (keep the counts and the capacity).
+    pub fn clear_events(&mut self) {
+        self.events.clear();
+        self.labels.clear();
+    }
+}
+
+/// Composite whole streams in memory: `bg` and `snow` time-sorted, in the frame's sensor.
+pub fn composite(
+    bg: &Events,
+    snow: &Events,
+    frame: &Frame,
+    params: &CompositeParams,
+) -> Result<Composited, CompositeError> {
+    let mut c = Compositor::new(frame, params, snow.len())?;
+    c.push_snow(snow)?;
+    c.finish_snow();
+    let mut out = Composited::with_capacity(bg.len() + snow.len());
+    c.run_background(bg, true, &mut out)?;
+    c.finish(&mut out);
+    Ok(out)
+}

@@ -1,7 +1,18 @@
 //! Presence intervals (spec/compositing.md §4): where and when snow occludes the background.
-//! One function serves both the event rules and the image side (the coverage matte).
+//! One function family serves both the event rules and the image side (the coverage matte):
+//! [`SnowTrack`] finds the ON..OFF intervals as snow events arrive, and
+//! [`window_interval`] / [`pair_interval`] give the two kinds of interval of one event.
+//!
+//! For one snow event at `t` the union of its window `[t - w, t + w]` and its ON..OFF
+//! interval `[t, t_off]` (when it opens one) is the single interval
+//! `[t - w, max(t + w, t_off)]` ([`event_interval`]): the window contains `t`.
 
 use crate::events::{Events, Micros, SensorSize};
+
+/// Marker for "no event" in global-index fields.
+pub const NONE: u64 = u64::MAX;
+/// Marker for "this event opens no ON..OFF interval".
+pub const NO_PAIR: i64 = i64::MIN;
 
 /// Parameters of the presence rules.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -21,8 +32,170 @@ impl Default for PresenceParams {
     }
 }
 
+impl PresenceParams {
+    /// The look-ahead `L = max(w, m)`: a decision depends only on events within `L`.
+    pub fn look_ahead(&self) -> Micros {
+        Micros(self.overlap_window.0.max(self.max_occlusion.0))
+    }
+}
+
+/// The window interval `[t - w, t + w]` of a snow event.
+#[inline]
+pub fn window_interval(t: i64, w: i64) -> (i64, i64) {
+    (t.saturating_sub(w), t.saturating_add(w))
+}
+
+/// The ON..OFF interval `[t_on, t_off]` an ON event opens, if it opens one.
+#[inline]
+pub fn pair_interval(t_on: i64, pair_end: i64) -> Option<(i64, i64)> {
+    (pair_end != NO_PAIR).then_some((t_on, pair_end))
+}
+
+/// Union of the window and ON..OFF intervals of one event (a single closed interval).
+#[inline]
+pub fn event_interval(t: i64, pair_end: i64, w: i64) -> (i64, i64) {
+    let (a, b) = window_interval(t, w);
+    (a, b.max(pair_end))
+}
+
+/// Placed snow events with, for every ON event, the end of the ON..OFF interval it opens.
+///
+/// Events are appended in stream order with [`SnowTrack::push`]; the pairing is causal (an
+/// OFF looks back at most `m`), so `pair_end` of an event is final once the stream has been
+/// seen `m` past it. Events are addressed by their global index in the stream; a prefix can
+/// be dropped with [`SnowTrack::evict_before`] to bound memory.
+#[derive(Debug, Clone)]
+pub struct SnowTrack {
+    width: usize,
+    m: i64,
+    /// Per pixel: global index of the latest ON since the pixel's previous OFF.
+    pending: Vec<u64>,
+    base: u64,
+    pub(crate) x: Vec<u16>,
+    pub(crate) y: Vec<u16>,
+    pub(crate) t: Vec<i64>,
+    pub(crate) p: Vec<u8>,
+    /// For an ON: global index of the previous ON since the last OFF at its pixel.
+    prev: Vec<u64>,
+    pub(crate) pair_end: Vec<i64>,
+}
+
+impl SnowTrack {
+    pub fn new(size: SensorSize, params: PresenceParams, capacity: usize) -> Self {
+        Self {
+            width: size.width as usize,
+            m: params.max_occlusion.0,
+            pending: vec![NONE; size.pixels()],
+            base: 0,
+            x: Vec::with_capacity(capacity),
+            y: Vec::with_capacity(capacity),
+            t: Vec::with_capacity(capacity),
+            p: Vec::with_capacity(capacity),
+            prev: Vec::with_capacity(capacity),
+            pair_end: Vec::with_capacity(capacity),
+        }
+    }
+
+    /// Global index of the first event still held.
+    pub fn base(&self) -> u64 {
+        self.base
+    }
+
+    /// Global index one past the last event pushed.
+    pub fn end(&self) -> u64 {
+        self.base + self.t.len() as u64
+    }
+
+    /// Append one event (inside the sensor, in stream order) and pair it if it is an OFF.
+    #[inline]
+    pub fn push(&mut self, x: u16, y: u16, t: i64, p: u8) {
+        let g = self.end();
+        let px = y as usize * self.width + x as usize;
+        let mut prev = NONE;
+        if p != 0 {
+            prev = self.pending[px];
+            self.pending[px] = g;
+        } else {
+            let k = std::mem::replace(&mut self.pending[px], NONE);
+            if let Some(start) = self.first_on_within(k, t) {
+                let i = (start - self.base) as usize;
+                self.pair_end[i] = t;
+            }
+        }
+        self.x.push(x);
+        self.y.push(y);
+        self.t.push(t);
+        self.p.push(p);
+        self.prev.push(prev);
+        self.pair_end.push(NO_PAIR);
+    }
+
+    /// Walk back from the latest pending ON `k`: the first ON with `t_off - t_k <= m`.
+    /// ONs older than the held prefix are older than `t_off - m` (see `evict_before`).
+    #[inline]
+    fn first_on_within(&self, mut k: u64, t_off: i64) -> Option<u64> {
+        let within = |g: u64| {
+            g != NONE && g >= self.base && {
+                let i = (g - self.base) as usize;
+                t_off - self.t[i] <= self.m
+            }
+        };
+        if !within(k) {
+            return None;
+        }
+        loop {
+            let pk = self.prev[(k - self.base) as usize];
+            if within(pk) {
+                k = pk;
+            } else {
+                return Some(k);
+            }
+        }
+    }
+
+    /// Append a whole batch.
+    pub fn extend(&mut self, ev: &Events) {
+        for i in 0..ev.len() {
+            self.push(ev.x[i], ev.y[i], ev.t[i], ev.p[i]);
+        }
+    }
+
+    /// Drop the events before global index `g`, but never one that an OFF still to come
+    /// could pair with (time `>= t_last - m`).
+    pub fn evict_before(&mut self, g: u64) {
+        let Some(&last) = self.t.last() else { return };
+        let keep_t = last.saturating_sub(self.m);
+        let by_time = self.t.partition_point(|&t| t < keep_t) as u64;
+        let n = (g.saturating_sub(self.base)).min(by_time) as usize;
+        if n == 0 {
+            return;
+        }
+        self.x.drain(..n);
+        self.y.drain(..n);
+        self.t.drain(..n);
+        self.p.drain(..n);
+        self.prev.drain(..n);
+        self.pair_end.drain(..n);
+        self.base += n as u64;
+    }
+
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// `pair_end` of the held event at local position `i` ([`NO_PAIR`] if none).
+    pub fn pair_end_at(&self, i: usize) -> i64 {
+        self.pair_end[i]
+    }
+}
+
 /// Per pixel (row-major), the number of microseconds of `[t0, t1]` covered by `P(x, y)`,
-/// computed from placed snow events (time-sorted, ties in source order).
+/// computed from placed snow events (time-sorted, ties in source order). Events outside
+/// the sensor are ignored; an empty or reversed exposure covers nothing.
 pub fn covered_us(
     snow: &Events,
     size: SensorSize,
@@ -30,7 +203,68 @@ pub fn covered_us(
     t1: Micros,
     params: PresenceParams,
 ) -> Vec<u32> {
-    let _ = (snow, t0, t1, params);
-    // Placeholder until the compositor lands: no coverage.
-    vec![0; size.pixels()]
+    let npx = size.pixels();
+    let mut covered = vec![0u64; npx];
+    if t1.0 <= t0.0 {
+        return vec![0; npx];
+    }
+    let mut track = SnowTrack::new(size, params, snow.len());
+    for i in 0..snow.len() {
+        if snow.x[i] < size.width && snow.y[i] < size.height {
+            track.push(snow.x[i], snow.y[i], snow.t[i], snow.p[i]);
+        }
+    }
+    let w = params.overlap_window.0;
+    // Per pixel the current merged interval; starts t - w arrive in non-decreasing order.
+    let mut cur: Vec<(i64, i64)> = vec![(i64::MAX, i64::MIN); npx];
+    let measure = |(a, b): (i64, i64)| -> u64 { (b.min(t1.0) - a.max(t0.0)).max(0) as u64 };
+    for i in 0..track.len() {
+        let px = size.index(track.x[i], track.y[i]);
+        let (a, b) = event_interval(track.t[i], track.pair_end[i], w);
+        let c = &mut cur[px];
+        if c.1 == i64::MIN {
+            *c = (a, b);
+        } else if a <= c.1 {
+            c.1 = c.1.max(b);
+        } else {
+            covered[px] += measure(*c);
+            *c = (a, b);
+        }
+    }
+    for (px, c) in cur.iter().enumerate() {
+        if c.1 != i64::MIN {
+            covered[px] += measure(*c);
+        }
+    }
+    covered
+        .into_iter()
+        .map(|c| c.min(u32::MAX as u64) as u32)
+        .collect()
+}
+
+/// The 16-bit matte value of a coverage: `floor(c * 65535 + 0.5)` with
+/// `c = covered / T`, exactly `(2 * covered * 65535 + T) div (2 T)`. `T <= 0` gives 0
+/// (an empty exposure is an input error the caller reports).
+pub fn coverage_to_u16(covered: u32, exposure_us: i64) -> u16 {
+    if exposure_us <= 0 {
+        return 0;
+    }
+    let t = exposure_us as u128;
+    let c = (covered as u128).min(t);
+    ((2 * c * 65535 + t) / (2 * t)) as u16
+}
+
+/// The coverage matte of `[t0, t1]` as 16-bit values (row-major).
+pub fn coverage_matte(
+    snow: &Events,
+    size: SensorSize,
+    t0: Micros,
+    t1: Micros,
+    params: PresenceParams,
+) -> Vec<u16> {
+    let t = t1.0 - t0.0;
+    covered_us(snow, size, t0, t1, params)
+        .into_iter()
+        .map(|c| coverage_to_u16(c, t))
+        .collect()
 }
