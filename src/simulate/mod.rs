@@ -1,11 +1,12 @@
-//! Simulators: the event-camera model ([`camera`]), the snowfall recorder (`snow`) and
+//! Simulators: the event-camera model ([`camera`]), the snowfall recorder ([`snow`]) and
 //! (by the scene engineer) the driving-scene generator. All randomness comes from seeds
 //! passed in; sub-seeds are derived with [`sub_seed`].
 
 pub mod camera;
-// snow lands next
+pub mod snow;
 
 pub use camera::{CameraParams, EventCamera};
+pub use snow::{simulate_snow, simulate_snow_to_events, SnowParams, SnowSummary};
 
 use crate::events::Micros;
 use sha2::{Digest, Sha256};
