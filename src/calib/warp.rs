@@ -1,0 +1,130 @@
+//! The infinite-depth homography between camRect0 (event view) and camRect1 (frame view)
+//! and bilinear warps / event mapping through it (uzh-rpg/DSEC issue #25).
+
+use super::{CalibError, CamToCam};
+use crate::events::Events;
+use crate::io::images::Rgb;
+use nalgebra::{Matrix3, Vector3};
+
+/// `P = K_r1 (R_rect1 R_10 R_rect0^T) K_r0^-1`: maps a camRect0 pixel (event view) to the
+/// camRect1 pixel (frame view) that sees the same direction. Translation is ignored (the
+/// scene at infinity).
+pub fn event_view_homography(cam: &CamToCam) -> Result<Matrix3<f64>, CalibError> {
+    let k0_inv = invert(cam, cam.cam_rect0.k(), "intrinsics.camRect0.camera_matrix")?;
+    let r = cam.r_rect1 * cam.r_10() * cam.r_rect0.transpose();
+    let h = cam.cam_rect1.k() * r * k0_inv;
+    invert(cam, h, "homography camRect0 -> camRect1")?;
+    Ok(h)
+}
+
+/// The inverse mapping: a camRect1 (frame view) pixel to the camRect0 (event view) pixel.
+pub fn frame_view_homography(cam: &CamToCam) -> Result<Matrix3<f64>, CalibError> {
+    let h = event_view_homography(cam)?;
+    invert(cam, h, "homography camRect0 -> camRect1")
+}
+
+fn invert(cam: &CamToCam, m: Matrix3<f64>, key: &str) -> Result<Matrix3<f64>, CalibError> {
+    let det = m.determinant();
+    let singular = || CalibError::Singular {
+        path: cam.path.clone(),
+        key: key.to_string(),
+        det,
+    };
+    if det.abs() < 1e-12 || !det.is_finite() {
+        return Err(singular());
+    }
+    m.try_inverse().ok_or_else(singular)
+}
+
+/// Apply a homography to a point (pixel centres at integer coordinates). `None` when the
+/// point maps to or behind the line at infinity (`w <= 0`).
+#[inline]
+pub fn map_point(h: &Matrix3<f64>, x: f64, y: f64) -> Option<(f64, f64)> {
+    let p = h * Vector3::new(x, y, 1.0);
+    (p.z > 0.0).then(|| (p.x / p.z, p.y / p.z))
+}
+
+/// Backward bilinear warp: output pixel `(u, v)` samples `src` at `h (u, v, 1)`.
+/// Neighbours outside the source are clamped to its edge; a pixel whose sample point lies
+/// more than one pixel outside the source, or with `w <= 0`, is 0. Returns the image and the
+/// number of such pixels.
+pub fn warp_bilinear(src: &Rgb, h: &Matrix3<f64>, (w, ht): (usize, usize)) -> (Rgb, usize) {
+    let mut out = Rgb::filled(w, ht, [0.0; 3]);
+    let (sw, sh) = (src.width as isize, src.height as isize);
+    let mut outside = 0;
+    if sw == 0 || sh == 0 {
+        return (out, w * ht);
+    }
+    for v in 0..ht {
+        for u in 0..w {
+            let o = v * w + u;
+            let Some((x, y)) = map_point(h, u as f64, v as f64) else {
+                outside += 1;
+                continue;
+            };
+            if !(x > -1.0 && y > -1.0 && x < sw as f64 && y < sh as f64) {
+                outside += 1;
+                continue;
+            }
+            let (x0, y0) = (x.floor(), y.floor());
+            let (fx, fy) = (x - x0, y - y0);
+            let (x0, y0) = (x0 as isize, y0 as isize);
+            let cx = |x: isize| x.clamp(0, sw - 1) as usize;
+            let cy = |y: isize| y.clamp(0, sh - 1) as usize;
+            let (xa, xb, ya, yb) = (cx(x0), cx(x0 + 1), cy(y0), cy(y0 + 1));
+            let sw = src.width;
+            let idx = [ya * sw + xa, ya * sw + xb, yb * sw + xa, yb * sw + xb];
+            let wt = [
+                (1.0 - fx) * (1.0 - fy),
+                fx * (1.0 - fy),
+                (1.0 - fx) * fy,
+                fx * fy,
+            ];
+            for c in 0..3 {
+                let p = &src.planes[c];
+                out.planes[c][o] =
+                    wt[0] * p[idx[0]] + wt[1] * p[idx[1]] + wt[2] * p[idx[2]] + wt[3] * p[idx[3]];
+            }
+        }
+    }
+    (out, outside)
+}
+
+/// Warp a rectified frame (camRect1, e.g. 1440 x 1080) into the event view (camRect0,
+/// `size`, e.g. 640 x 480), bilinear.
+pub fn warp_to_event_view(frame: &Rgb, h_event_view: &Matrix3<f64>, size: (usize, usize)) -> Rgb {
+    warp_bilinear(frame, h_event_view, size).0
+}
+
+/// The inverse: an event-view image (camRect0) into the frame view (camRect1, `size`).
+/// `h_event_view` is [`event_view_homography`]; its inverse is taken here.
+pub fn warp_to_frame_view(
+    img: &Rgb,
+    h_event_view: &Matrix3<f64>,
+    size: (usize, usize),
+) -> Option<Rgb> {
+    let inv = h_event_view.try_inverse()?;
+    Some(warp_bilinear(img, &inv, size).0)
+}
+
+/// Map events from the event view (camRect0) into the frame view (camRect1) with
+/// `h_frame_to_event^-1`, i.e. `event_view_homography`, rounding to `floor(v + 0.5)` and
+/// dropping events outside `size`. Returns the mapped events and the number dropped.
+pub fn events_to_frame_view(
+    events: &Events,
+    h_event_view: &Matrix3<f64>,
+    size: (u16, u16),
+) -> (Events, usize) {
+    let mut out = Events::with_capacity(events.len());
+    let mut dropped = 0;
+    for i in 0..events.len() {
+        let mapped = map_point(h_event_view, events.x[i] as f64, events.y[i] as f64)
+            .map(|(u, v)| ((u + 0.5).floor(), (v + 0.5).floor()))
+            .filter(|&(u, v)| u >= 0.0 && v >= 0.0 && u < size.0 as f64 && v < size.1 as f64);
+        match mapped {
+            Some((u, v)) => out.push(u as u16, v as u16, events.t[i], events.p[i]),
+            None => dropped += 1,
+        }
+    }
+    (out, dropped)
+}
