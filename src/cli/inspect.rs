@@ -1,12 +1,121 @@
-//! `snowkey inspect`.
+//! `snowkey inspect PATH [--json] [--format F]`: summarise an event file or a DSEC
+//! sequence folder.
+
+use anyhow::{bail, Context};
+use snowkey::io::dsec::report::{self, InspectReport};
+use std::path::PathBuf;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Remaining arguments (placeholder until this command lands).
-    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
-    pub rest: Vec<String>,
+    /// An event file (DSEC events.h5, EVSnow per-sample .h5) or a DSEC sequence folder.
+    pub path: PathBuf,
+    /// Print one JSON object instead of the text report.
+    #[arg(long)]
+    pub json: bool,
+    /// Force the input format instead of detecting it: dsec, evsnow.
+    #[arg(long, value_name = "F")]
+    pub format: Option<String>,
 }
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`snowkey inspect` is not available in this build yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let r = build(&args)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        print!("{}", text(&r));
+    }
+    Ok(())
+}
+
+fn build(args: &Args) -> anyhow::Result<InspectReport> {
+    let p = &args.path;
+    let meta = std::fs::metadata(p).with_context(|| format!("{}: cannot read", p.display()))?;
+    if meta.is_dir() {
+        if args.format.as_deref().is_some_and(|f| f != "dsec") {
+            bail!(
+                "{}: a folder is read as a DSEC sequence; --format must be dsec",
+                p.display()
+            );
+        }
+        return Ok(report::inspect_sequence(p)?);
+    }
+    let format = match &args.format {
+        Some(f) => f.clone(),
+        None if report::is_hdf5(p)? => report::hdf5_kind(p)?.to_string(),
+        None => bail!(
+            "{}: not an HDF5 file; this build's `inspect` reads DSEC events.h5, EVSnow \
+             per-sample .h5 and DSEC sequence folders",
+            p.display()
+        ),
+    };
+    Ok(match format.as_str() {
+        "dsec" => report::inspect_dsec_file(p)?,
+        "evsnow" => report::inspect_evsnow_file(p)?,
+        other => bail!(
+            "{}: unknown --format `{other}` (expected dsec or evsnow)",
+            p.display()
+        ),
+    })
+}
+
+fn opt<T: std::fmt::Display>(v: Option<T>) -> String {
+    v.map_or_else(|| "-".to_string(), |v| v.to_string())
+}
+
+/// The human-readable report.
+fn text(r: &InspectReport) -> String {
+    let mut s = String::new();
+    let mut line = |k: &str, v: String| s.push_str(&format!("{k:<12}{v}\n"));
+    line("path", r.path.clone());
+    let mut fmt = r.format.clone();
+    if let Some(d) = &r.dtypes {
+        fmt += &format!(" (x {}, y {}, t {}, p {})", d[0], d[1], d[2], d[3]);
+    }
+    line("format", fmt);
+    line("events", r.events.to_string());
+    line("first t", format!("{} µs", opt(r.t_first)));
+    line("last t", format!("{} µs", opt(r.t_last)));
+    if let Some(o) = r.t_offset {
+        line("t_offset", format!("{o} µs"));
+    }
+    line("duration", format!("{:.6} s", r.duration_us as f64 * 1e-6));
+    line(
+        "rate",
+        r.rate_hz.map_or("-".into(), |v| format!("{:.0} ev/s", v)),
+    );
+    let size_note = match r.size_source.as_str() {
+        "default" => " (DSEC default; the file declares none)",
+        "data" => " (grown to hold the events)",
+        _ => "",
+    };
+    line("sensor", format!("{} x {}{size_note}", r.width, r.height));
+    line("max x, y", format!("{}, {}", opt(r.max_x), opt(r.max_y)));
+    let frac = r
+        .on_fraction
+        .map_or("-".into(), |f| format!("{:.2} %", f * 100.0));
+    line("polarity", format!("ON {} ({frac}), OFF {}", r.on, r.off));
+    if let Some(q) = &r.sequence {
+        line("sequence", q.name.clone());
+        line(
+            "frames",
+            format!(
+                "{} ({} .. {} µs)",
+                q.frames,
+                opt(q.frame_t_first),
+                opt(q.frame_t_last)
+            ),
+        );
+        let exp = match (q.exposure_us_min, q.exposure_us_max, q.exposure_us_mean) {
+            (Some(a), Some(b), Some(m)) => format!(
+                "{} windows, {a} .. {b} µs (mean {m:.1} µs)",
+                q.exposures.len()
+            ),
+            _ => "-".into(),
+        };
+        line("exposure", exp);
+        line("disparity", format!("{} maps", q.disparity_maps));
+        line("rectify map", opt(q.rectify_map.clone()));
+        line("calibration", opt(q.calibration.clone()));
+    }
+    s
 }

@@ -5,10 +5,11 @@
 pub(crate) mod h5util;
 mod reader;
 mod rectify;
+pub mod report;
 mod sequence;
 mod writer;
 
-pub use reader::{DsecEventFile, DsecSource, DsecSummary, DSEC_SENSOR};
+pub use reader::{grow_to_fit, DsecEventFile, DsecSource, DsecSummary, DSEC_SENSOR};
 pub use rectify::{read_rectify_map, rectify, write_rectify_map, RectifyMap};
 pub use sequence::{read_disparity_png, DsecSequence, Exposure};
 pub use writer::{DsecWriteOptions, DsecWriter};

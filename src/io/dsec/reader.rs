@@ -195,7 +195,8 @@ impl DsecEventFile {
     /// Index range of the half-open absolute window `[t0, t1)`, by the official slicer's
     /// rule: conservative indices from `ms_to_idx[floor(t0/1000)]` and
     /// `ms_to_idx[ceil(t1/1000)]` (relative times, clamped), refined on `events/t`.
-    /// Returns the range and the relative times read for it.
+    /// Returns the range and the relative times read for it. One extra event is read on
+    /// each side to check that `ms_to_idx` agrees with `events/t`.
     fn window_indices(&self, t0: Micros, t1: Micros) -> Result<(Range<u64>, Vec<i64>), IoError> {
         if t1 <= t0 || self.is_empty() {
             return Ok((0..0, Vec::new()));
@@ -208,34 +209,43 @@ impl DsecEventFile {
             self.ms_index(ms0),
             self.ms_index(ms1).max(self.ms_index(ms0)),
         );
-        let mut t = h5util::read_time(&self.path, &self.t, i0..i1, 0)?;
-        check_sorted(&self.path, &t, i0)?;
-        self.check_lookup(&t, i0, i1, ms0, ms1)?;
-        let a = t.partition_point(|&v| v < r0);
-        let b = t.partition_point(|&v| v < r1).max(a);
-        t.truncate(b);
-        t.drain(..a);
+        let lo = i0.saturating_sub(1);
+        let hi = (i1 + 1).min(self.len());
+        let mut t = h5util::read_time(&self.path, &self.t, lo..hi, 0)?;
+        check_sorted(&self.path, &t, lo)?;
+        self.check_lookup(&t, lo, i0, ms0)?;
+        self.check_lookup(&t, lo, i1, ms1)?;
+        let inner = &t[(i0 - lo) as usize..(i1 - lo) as usize];
+        let a = inner.partition_point(|&v| v < r0);
+        let b = inner.partition_point(|&v| v < r1).max(a);
+        let skip = (i0 - lo) as usize;
+        t.truncate(skip + b);
+        t.drain(..skip + a);
         Ok((i0 + a as u64..i0 + b as u64, t))
     }
 
-    /// The events read through `ms_to_idx` must agree with it at both ends.
-    fn check_lookup(&self, t: &[i64], i0: u64, i1: u64, ms0: i64, ms1: i64) -> Result<(), IoError> {
-        let in_table = |ms: i64| ms >= 0 && (ms as usize) < self.ms_to_idx.len();
-        let bad = (in_table(ms0) && t.first().is_some_and(|&v| v < ms0 * 1000))
-            || (in_table(ms1) && t.last().is_some_and(|&v| v >= ms1 * 1000));
-        if bad {
-            return Err(h5err(
-                &self.path,
-                "ms_to_idx",
-                format!(
-                    "disagrees with events/t: entries {ms0} and {ms1} give indices [{i0}, {i1}) \
-                     whose times are outside [{}, {}) ms (the file is corrupt; rebuild \
-                     ms_to_idx)",
-                    ms0, ms1
-                ),
-            ));
+    /// `ms_to_idx[ms] = i` must hold `t[i - 1] < ms * 1000 <= t[i]` for the events read
+    /// (`t` starts at index `lo`).
+    fn check_lookup(&self, t: &[i64], lo: u64, i: u64, ms: i64) -> Result<(), IoError> {
+        if ms < 0 || ms as usize >= self.ms_to_idx.len() {
+            return Ok(());
         }
-        Ok(())
+        let edge = ms.saturating_mul(1000);
+        let k = (i - lo) as usize;
+        let before_ok = k == 0 || t.get(k - 1).is_none_or(|&v| v < edge);
+        let at_ok = t.get(k).is_none_or(|&v| v >= edge);
+        if before_ok && at_ok {
+            return Ok(());
+        }
+        Err(h5err(
+            &self.path,
+            "ms_to_idx",
+            format!(
+                "disagrees with events/t: entry {ms} is {i}, but the events there are not the \
+                 first at or after {edge} µs (relative); the file is corrupt (rebuild ms_to_idx \
+                 as searchsorted(t, ms * 1000))"
+            ),
+        ))
     }
 
     /// Events with `t0 <= t < t1` (absolute µs). Reads only the hyperslabs needed.
@@ -274,28 +284,36 @@ impl DsecEventFile {
         })
     }
 
-    /// Stream every event once (bounded memory) and summarise it.
+    /// Stream every event once (bounded memory), checking order, and summarise it.
     pub fn scan(&self) -> Result<DsecSummary, IoError> {
         let mut s = DsecSummary::default();
         const STEP: u64 = 1 << 20;
         let mut a = 0;
+        let mut prev: Option<i64> = None;
         while a < self.len() {
             let b = (a + STEP).min(self.len());
-            let x = h5util::read_u16(&self.path, &self.x, a..b)?;
-            let y = h5util::read_u16(&self.path, &self.y, a..b)?;
-            let p = h5util::read_polarity(&self.path, &self.p, a..b)?;
-            s.max_x = s.max_x.max(x.iter().copied().max());
-            s.max_y = s.max_y.max(y.iter().copied().max());
-            s.on += p.iter().map(|&v| v as u64).sum::<u64>();
+            let ev = self.read_range(a, b)?;
+            if let (Some(p), Some(&f)) = (prev, ev.t.first()) {
+                if f < p {
+                    return Err(h5err(
+                        &self.path,
+                        "events/t",
+                        format!(
+                            "not sorted: event {a} ({f} µs) is before event {} ({p} µs)",
+                            a - 1
+                        ),
+                    ));
+                }
+            }
+            prev = ev.t.last().copied();
+            s.add(&ev);
             a = b;
         }
-        s.events = self.len();
-        s.off = s.events - s.on;
         Ok(s)
     }
 }
 
-/// Counts from a full pass over a file ([`DsecEventFile::scan`]).
+/// Counts and sums from a full pass over a stream ([`DsecEventFile::scan`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct DsecSummary {
     pub events: u64,
@@ -303,18 +321,48 @@ pub struct DsecSummary {
     pub off: u64,
     pub max_x: Option<u16>,
     pub max_y: Option<u16>,
+    pub sum_x: u64,
+    pub sum_y: u64,
+    /// Sum of absolute times (µs).
+    pub sum_t: i128,
+    pub t_first: Option<i64>,
+    pub t_last: Option<i64>,
 }
 
 impl DsecSummary {
+    /// Add a batch.
+    pub fn add(&mut self, ev: &Events) {
+        if self.t_first.is_none() {
+            self.t_first = ev.t.first().copied();
+        }
+        if let Some(&l) = ev.t.last() {
+            self.t_last = Some(l);
+        }
+        self.events += ev.len() as u64;
+        let on = ev.p.iter().map(|&v| v as u64).sum::<u64>();
+        self.on += on;
+        self.off += ev.len() as u64 - on;
+        self.max_x = self.max_x.max(ev.x.iter().copied().max());
+        self.max_y = self.max_y.max(ev.y.iter().copied().max());
+        self.sum_x += ev.x.iter().map(|&v| v as u64).sum::<u64>();
+        self.sum_y += ev.y.iter().map(|&v| v as u64).sum::<u64>();
+        self.sum_t += ev.t.iter().map(|&v| v as i128).sum::<i128>();
+    }
+
     /// 640 x 480 (DSEC), grown to hold every event if the data exceed it.
     pub fn sensor_size(&self) -> SensorSize {
-        let w = self.max_x.map_or(0, |v| v as u32 + 1);
-        let h = self.max_y.map_or(0, |v| v as u32 + 1);
-        SensorSize::new(
-            w.max(DSEC_SENSOR.width as u32).min(u16::MAX as u32) as u16,
-            h.max(DSEC_SENSOR.height as u32).min(u16::MAX as u32) as u16,
-        )
+        grow_to_fit(DSEC_SENSOR, self.max_x, self.max_y)
     }
+}
+
+/// `base`, grown so that pixel `(max_x, max_y)` lies inside it.
+pub fn grow_to_fit(base: SensorSize, max_x: Option<u16>, max_y: Option<u16>) -> SensorSize {
+    let w = max_x.map_or(0, |v| v as u32 + 1);
+    let h = max_y.map_or(0, |v| v as u32 + 1);
+    SensorSize::new(
+        w.max(base.width as u32).min(u16::MAX as u32) as u16,
+        h.max(base.height as u32).min(u16::MAX as u32) as u16,
+    )
 }
 
 fn check_sorted(path: &Path, t: &[i64], base: u64) -> Result<(), IoError> {
@@ -441,11 +489,8 @@ impl EventSource for DsecSource {
         self.last_t = ev.t.last().copied();
         self.next = b;
         // DSEC files carry no size: grow the declared one if the data exceed it.
-        if let (Some(&mx), Some(&my)) = (ev.x.iter().max(), ev.y.iter().max()) {
-            let s = &mut self.file.sensor;
-            s.width = s.width.max(mx.saturating_add(1));
-            s.height = s.height.max(my.saturating_add(1));
-        }
+        let (mx, my) = (ev.x.iter().copied().max(), ev.y.iter().copied().max());
+        self.file.sensor = grow_to_fit(self.file.sensor, mx, my);
         Ok(Some(ev))
     }
 }

@@ -1,0 +1,362 @@
+//! Bad DSEC input: every case gives an error naming the file and the object, a non-zero
+//! exit from `snowkey inspect`, and no panic.
+
+mod dsec_common;
+use assert_cmd::Command;
+use dsec_common::fixture_seq;
+use snowkey::io::dsec::{DsecEventFile, DsecSequence};
+use snowkey::Micros;
+use std::path::{Path, PathBuf};
+
+/// Run `snowkey inspect PATH`, expect exit code 1 and return stderr.
+fn inspect_fails(path: &Path) -> String {
+    let out = Command::cargo_bin("snowkey")
+        .unwrap()
+        .args(["inspect", "--json"])
+        .arg(path)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(1), "stderr: {err}");
+    assert!(out.stdout.is_empty(), "no partial output on stdout");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(
+        err.contains(&path.display().to_string()),
+        "error names the file: {err}"
+    );
+    err
+}
+
+struct Craft {
+    x: Vec<i64>,
+    t: Vec<i64>,
+    n_p: usize,
+    x_float: bool,
+    t_offset_shape: Vec<usize>,
+    ms_to_idx: Option<Vec<u64>>,
+    skip: &'static str,
+}
+
+impl Default for Craft {
+    fn default() -> Self {
+        let t: Vec<i64> = (0..5000).map(|i| i * 3).collect();
+        Self {
+            x: (0..5000).map(|i| i % 640).collect(),
+            t,
+            n_p: 5000,
+            x_float: false,
+            t_offset_shape: vec![],
+            ms_to_idx: None,
+            skip: "",
+        }
+    }
+}
+
+/// Write a DSEC-like file with the given defects (via the hdf5 crate directly).
+fn craft(dir: &Path, name: &str, c: Craft) -> PathBuf {
+    let path = dir.join(name);
+    let f = hdf5::File::create(&path).unwrap();
+    let g = f.create_group("events").unwrap();
+    let n = c.t.len();
+    if c.skip != "x" {
+        if c.x_float {
+            let v: Vec<f32> = c.x.iter().map(|&v| v as f32).collect();
+            g.new_dataset_builder().with_data(&v).create("x").unwrap();
+        } else {
+            let v: Vec<u16> = c.x.iter().map(|&v| v as u16).collect();
+            g.new_dataset_builder()
+                .chunk(1024)
+                .blosc_zstd(5, true)
+                .with_data(&v)
+                .create("x")
+                .unwrap();
+        }
+    }
+    let y: Vec<u16> = (0..n).map(|i| (i % 480) as u16).collect();
+    g.new_dataset_builder().with_data(&y).create("y").unwrap();
+    let t: Vec<u32> = c.t.iter().map(|&v| v as u32).collect();
+    g.new_dataset_builder()
+        .chunk(1024)
+        .blosc_zstd(5, true)
+        .with_data(&t)
+        .create("t")
+        .unwrap();
+    if c.skip != "p" {
+        let p: Vec<u8> = (0..c.n_p).map(|i| (i % 2) as u8).collect();
+        g.new_dataset_builder().with_data(&p).create("p").unwrap();
+    }
+    if c.skip != "ms_to_idx" {
+        let ms = c.ms_to_idx.unwrap_or_else(|| {
+            let last = *c.t.last().unwrap_or(&0);
+            (0..=last / 1000)
+                .map(|ms| c.t.partition_point(|&v| v < ms * 1000) as u64)
+                .collect()
+        });
+        f.new_dataset_builder()
+            .with_data(&ms)
+            .create("ms_to_idx")
+            .unwrap();
+    }
+    let off = f
+        .new_dataset::<i64>()
+        .shape(c.t_offset_shape.clone())
+        .create("t_offset")
+        .unwrap();
+    let vals = vec![1_000_000i64; c.t_offset_shape.iter().product::<usize>().max(1)];
+    if c.t_offset_shape.is_empty() {
+        off.write_scalar(&vals[0]).unwrap();
+    } else {
+        off.write_raw(&vals).unwrap();
+    }
+    drop((g, off));
+    f.close().unwrap();
+    path
+}
+
+#[test]
+fn missing_file_and_not_hdf5() {
+    let dir = tempfile::tempdir().unwrap();
+    let e = inspect_fails(&dir.path().join("nope.h5"));
+    assert!(e.contains("nope.h5"), "{e}");
+    let txt = dir.path().join("notes.h5");
+    std::fs::write(&txt, "hello, not hdf5").unwrap();
+    let e = inspect_fails(&txt);
+    assert!(e.contains("not an HDF5 file"), "{e}");
+    let e = DsecEventFile::open(&txt).unwrap_err().to_string();
+    assert!(e.contains("notes.h5") && e.contains("HDF5"), "{e}");
+}
+
+#[test]
+fn missing_datasets_name_the_object() {
+    let dir = tempfile::tempdir().unwrap();
+    for (skip, obj) in [
+        ("p", "events/p"),
+        ("x", "events/x"),
+        ("ms_to_idx", "ms_to_idx"),
+    ] {
+        let p = craft(
+            dir.path(),
+            &format!("no_{skip}.h5"),
+            Craft {
+                skip,
+                ..Default::default()
+            },
+        );
+        let e = inspect_fails(&p);
+        assert!(
+            e.contains(&format!("`{obj}`")) && e.contains("missing"),
+            "{e}"
+        );
+    }
+}
+
+#[test]
+fn wrong_dtype_shape_and_lengths() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = craft(
+        dir.path(),
+        "float_x.h5",
+        Craft {
+            x_float: true,
+            ..Default::default()
+        },
+    );
+    let e = inspect_fails(&p);
+    assert!(e.contains("`events/x`") && e.contains("integer"), "{e}");
+
+    let p = craft(
+        dir.path(),
+        "short_p.h5",
+        Craft {
+            n_p: 4999,
+            ..Default::default()
+        },
+    );
+    let e = inspect_fails(&p);
+    assert!(
+        e.contains("`events`") && e.contains("different lengths"),
+        "{e}"
+    );
+
+    let p = craft(
+        dir.path(),
+        "toff.h5",
+        Craft {
+            t_offset_shape: vec![2],
+            ..Default::default()
+        },
+    );
+    let e = inspect_fails(&p);
+    assert!(e.contains("`t_offset`") && e.contains("shape"), "{e}");
+}
+
+#[test]
+fn t_offset_of_shape_one_is_accepted() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = craft(
+        dir.path(),
+        "toff1.h5",
+        Craft {
+            t_offset_shape: vec![1],
+            ..Default::default()
+        },
+    );
+    let f = DsecEventFile::open(&p).unwrap();
+    assert_eq!(f.t_offset(), 1_000_000);
+    assert_eq!(f.first_t(), Some(Micros(1_000_000)));
+}
+
+#[test]
+fn unsorted_timestamps() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut t: Vec<i64> = (0..5000).map(|i| i * 3).collect();
+    t.swap(2000, 2001);
+    let p = craft(
+        dir.path(),
+        "unsorted.h5",
+        Craft {
+            t,
+            ..Default::default()
+        },
+    );
+    let e = inspect_fails(&p);
+    assert!(e.contains("`events/t`") && e.contains("not sorted"), "{e}");
+    let f = DsecEventFile::open(&p).unwrap();
+    let e = f
+        .read_window(Micros(1_005_000), Micros(1_007_000))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("events/t") && e.contains("not sorted"), "{e}");
+}
+
+#[test]
+fn inconsistent_ms_to_idx() {
+    let dir = tempfile::tempdir().unwrap();
+    let t: Vec<i64> = (0..5000).map(|i| i * 3).collect();
+    let mut ms: Vec<u64> = (0..=t[4999] / 1000)
+        .map(|m| t.partition_point(|&v| v < m * 1000) as u64)
+        .collect();
+    ms[5] += 40; // points past the first event of ms 5
+    let p = craft(
+        dir.path(),
+        "ms.h5",
+        Craft {
+            t: t.clone(),
+            ms_to_idx: Some(ms.clone()),
+            ..Default::default()
+        },
+    );
+    let f = DsecEventFile::open(&p).unwrap();
+    let e = f
+        .read_window(Micros(1_005_000), Micros(1_006_000))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("ms.h5") && e.contains("`ms_to_idx`"), "{e}");
+    drop(f);
+    ms[5] = 99_999; // past the events and decreasing
+    let p = craft(
+        dir.path(),
+        "ms2.h5",
+        Craft {
+            t,
+            ms_to_idx: Some(ms),
+            ..Default::default()
+        },
+    );
+    let e = inspect_fails(&p);
+    assert!(e.contains("`ms_to_idx`"), "{e}");
+}
+
+#[test]
+fn truncated_fixture_copy() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = std::fs::read(fixture_seq().join("events/left/events.h5")).unwrap();
+    for frac in [0.1, 0.5, 0.9, 0.999] {
+        let p = dir.path().join(format!("trunc_{frac}.h5"));
+        std::fs::write(&p, &src[..(src.len() as f64 * frac) as usize]).unwrap();
+        let e = inspect_fails(&p);
+        assert!(e.contains("truncated") || e.contains("corrupt"), "{e}");
+    }
+}
+
+#[test]
+fn corrupt_chunk_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut bytes = std::fs::read(fixture_seq().join("events/left/events.h5")).unwrap();
+    // Overwrite a stretch in the middle of the data (inside compressed chunks).
+    let mid = bytes.len() / 2;
+    for b in &mut bytes[mid..mid + 4096] {
+        *b = 0xA5;
+    }
+    let p = dir.path().join("corrupt.h5");
+    std::fs::write(&p, &bytes).unwrap();
+    let e = inspect_fails(&p);
+    assert!(e.contains("HDF5 object `events/"), "{e}");
+}
+
+#[test]
+fn sequence_errors_name_file_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("seq_a");
+    std::fs::create_dir_all(root.join("events/left")).unwrap();
+    std::fs::create_dir_all(root.join("images/left")).unwrap();
+    // no events.h5 yet
+    let e = inspect_fails(&root);
+    assert!(
+        e.contains("events/left/events.h5") && e.contains("missing"),
+        "{e}"
+    );
+    std::fs::copy(
+        fixture_seq().join("events/left/events.h5"),
+        root.join("events/left/events.h5"),
+    )
+    .unwrap();
+    std::fs::write(root.join("images/timestamps.txt"), "100\n200\nabc\n").unwrap();
+    let e = DsecSequence::open(&root).unwrap_err().to_string();
+    assert!(
+        e.contains("images/timestamps.txt") && e.contains("line 3") && e.contains("abc"),
+        "{e}"
+    );
+    std::fs::write(root.join("images/timestamps.txt"), "100\n200\n").unwrap();
+    std::fs::write(
+        root.join("images/left/exposure_timestamps.txt"),
+        "# start, end\n90, 110\n190\n",
+    )
+    .unwrap();
+    let e = inspect_fails(&root);
+    assert!(
+        e.contains("exposure_timestamps.txt") && e.contains("line 3"),
+        "{e}"
+    );
+    std::fs::write(
+        root.join("images/left/exposure_timestamps.txt"),
+        "# s, e\n90, 110\n190, 210\n",
+    )
+    .unwrap();
+    assert_eq!(DsecSequence::open(&root).unwrap().exposures.len(), 2);
+}
+
+#[test]
+fn written_file_is_released_while_another_is_open() {
+    // Regression: a file written in-process must be readable by another process at once,
+    // even while this process keeps another HDF5 file open.
+    let dir = tempfile::tempdir().unwrap();
+    let keep = DsecEventFile::open(fixture_seq().join("events/left/events.h5")).unwrap();
+    let p = dir.path().join("w.h5");
+    let ev = keep.read_range(0, 1000).unwrap();
+    let mut w = snowkey::io::dsec::DsecWriter::create(&p, Default::default()).unwrap();
+    w.write(&ev, None).unwrap();
+    w.finish().unwrap();
+    let out = Command::cargo_bin("snowkey")
+        .unwrap()
+        .args(["inspect", "--json"])
+        .arg(&p)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    drop(keep);
+}
