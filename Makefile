@@ -43,7 +43,7 @@ lint: setup
 	cargo clippy --all-targets -- -D warnings
 
 test-rust: setup
-	ORT_DYLIB_PATH="$(ORT_LIB)" cargo test --all-targets
+	ORT_DYLIB_PATH="$(ORT_LIB)" cargo test
 
 test-python: setup
 	cargo build
