@@ -1,12 +1,371 @@
-//! `snowkey simulate`.
+//! `snowkey simulate`: `snow` (a snowfall recording in front of a black screen) and
+//! `scene` (a synthetic driving scene). Argument handling only; the work is in
+//! `snowkey::simulate`.
+
+use anyhow::{bail, Context};
+use clap::{Args as ClapArgs, Subcommand};
+use snowkey::io::dsec::{DsecWriteOptions, DsecWriter};
+use snowkey::io::EventSink;
+use snowkey::simulate::{simulate_snow, CameraParams, SimError, SnowParams, SnowSummary};
+use snowkey::{Events, Micros, SensorSize};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Remaining arguments (placeholder until this command lands).
+    #[command(subcommand)]
+    pub command: SimCommand,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum SimCommand {
+    /// A snowfall recording: flakes in front of a black screen through an event camera.
+    Snow(Box<SnowArgs>),
+    /// A synthetic driving scene (events, frames, known depth).
+    Scene(SceneArgs),
+}
+
+/// Arguments of `snowkey simulate scene` (filled in by the scene generator).
+#[derive(Debug, clap::Args)]
+pub struct SceneArgs {
+    /// Arguments of the scene generator.
     #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
     pub rest: Vec<String>,
 }
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`snowkey simulate` is not available in this build yet")
+/// The event-camera model's flags, shared by `snow` and `scene`.
+#[derive(Debug, Clone, ClapArgs)]
+pub struct CameraArgs {
+    /// ON contrast threshold (log intensity).
+    #[arg(long, default_value_t = 0.2)]
+    pub contrast_on: f32,
+    /// OFF contrast threshold (log intensity, positive).
+    #[arg(long, default_value_t = 0.2)]
+    pub contrast_off: f32,
+    /// Per-pixel threshold mismatch, standard deviation (log intensity).
+    #[arg(long, default_value_t = 0.03)]
+    pub mismatch_sigma: f32,
+    /// Refractory period per pixel, µs.
+    #[arg(long, default_value_t = 200, allow_negative_numbers = true)]
+    pub refractory_us: i64,
+    /// Background-activity noise per pixel, Hz.
+    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
+    pub background_rate_hz: f64,
+    /// Number of hot pixels.
+    #[arg(long, default_value_t = 4)]
+    pub hot_pixels: u32,
+    /// Event rate of each hot pixel, Hz.
+    #[arg(long, default_value_t = 200.0, allow_negative_numbers = true)]
+    pub hot_pixel_rate_hz: f64,
+    /// eps of ln(I + eps).
+    #[arg(long, default_value_t = 1e-3)]
+    pub log_eps: f32,
+}
+
+impl CameraArgs {
+    pub fn params(&self) -> CameraParams {
+        CameraParams {
+            contrast_on: self.contrast_on,
+            contrast_off: self.contrast_off,
+            mismatch_sigma: self.mismatch_sigma,
+            refractory: Micros(self.refractory_us),
+            background_rate_hz: self.background_rate_hz,
+            hot_pixels: self.hot_pixels,
+            hot_pixel_rate_hz: self.hot_pixel_rate_hz,
+            log_eps: self.log_eps,
+        }
+    }
+}
+
+/// Arguments of `snowkey simulate snow` (defaults: docs/simulate.md).
+#[derive(Debug, clap::Args)]
+#[command(allow_negative_numbers = true)]
+pub struct SnowArgs {
+    /// Output file: `.raw` (EVT 3.0) or `.h5` (DSEC layout).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Output format, instead of the extension: evt3 or h5.
+    #[arg(long)]
+    pub format: Option<String>,
+    #[arg(long, default_value_t = 1280)]
+    pub width: u16,
+    #[arg(long, default_value_t = 720)]
+    pub height: u16,
+    /// Length of the recording, ms.
+    #[arg(long, default_value_t = 1000.0)]
+    pub duration_ms: f64,
+    /// Time of the first frame, µs (events follow it).
+    #[arg(long, default_value_t = 0)]
+    pub start_us: i64,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Rendering time step, µs.
+    #[arg(long, default_value_t = 200)]
+    pub step_us: i64,
+    /// Simulated time per batch written, ms.
+    #[arg(long, default_value_t = 10.0)]
+    pub chunk_ms: f64,
+    /// Mean number of flakes in view.
+    #[arg(long, default_value_t = 150.0)]
+    pub density: f64,
+    /// Flake radius range MIN:MAX at depth 1, px (log-uniform); one value for a fixed size.
+    #[arg(long, default_value = "0.8:4", value_parser = parse_range)]
+    pub flake_size: (f64, f64),
+    /// Relative depth range MIN:MAX (uniform); size and speed scale with 1/depth.
+    #[arg(long, default_value = "0.6:3", value_parser = parse_range)]
+    pub depth: (f64, f64),
+    /// Fall speed at depth 1, px/s.
+    #[arg(long, default_value_t = 450.0)]
+    pub speed: f64,
+    /// Relative spread of the fall speed per flake, in [0, 1).
+    #[arg(long, default_value_t = 0.2)]
+    pub speed_jitter: f64,
+    /// Mean horizontal wind at depth 1, px/s (positive: to the right).
+    #[arg(long, default_value_t = 60.0)]
+    pub wind: f64,
+    /// Gust amplitude added to the wind, px/s.
+    #[arg(long, default_value_t = 120.0)]
+    pub gust: f64,
+    /// Typical gust period, ms.
+    #[arg(long, default_value_t = 800.0)]
+    pub gust_period_ms: f64,
+    /// Sideways flutter amplitude at depth 1, px.
+    #[arg(long, default_value_t = 1.5)]
+    pub flutter: f64,
+    /// Mean flutter frequency, Hz.
+    #[arg(long, default_value_t = 1.5)]
+    pub flutter_hz: f64,
+    /// Defocus blur (Gaussian sigma, px) of the nearest flakes; 0 at the farthest depth.
+    #[arg(long, default_value_t = 2.0)]
+    pub blur: f64,
+    /// Peak flake brightness range MIN:MAX in (0, 1].
+    #[arg(long, default_value = "0.5:1", value_parser = parse_range)]
+    pub brightness: (f64, f64),
+    /// Intensity of the black screen, in [0, 1).
+    #[arg(long, default_value_t = 0.002)]
+    pub black_level: f64,
+    #[command(flatten)]
+    pub camera: CameraArgs,
+}
+
+fn parse_range(s: &str) -> Result<(f64, f64), String> {
+    let num = |v: &str| {
+        v.trim()
+            .parse::<f64>()
+            .map_err(|_| format!("`{v}` is not a number (expected MIN:MAX, e.g. 0.8:4)"))
+    };
+    match s.split_once(':') {
+        Some((a, b)) => Ok((num(a)?, num(b)?)),
+        None => {
+            let v = num(s)?;
+            Ok((v, v))
+        }
+    }
+}
+
+/// Milliseconds (may be fractional or negative; validation happens in the library).
+fn ms_to_micros(ms: f64) -> Micros {
+    Micros((ms * 1000.0).round() as i64)
+}
+
+impl SnowArgs {
+    pub fn params(&self) -> SnowParams {
+        SnowParams {
+            size: SensorSize::new(self.width, self.height),
+            duration: ms_to_micros(self.duration_ms),
+            start: Micros(self.start_us),
+            seed: self.seed,
+            step: Micros(self.step_us),
+            chunk: ms_to_micros(self.chunk_ms),
+            density: self.density,
+            flake_size: self.flake_size,
+            depth: self.depth,
+            speed: self.speed,
+            speed_jitter: self.speed_jitter,
+            wind: self.wind,
+            gust: self.gust,
+            gust_period_ms: self.gust_period_ms,
+            flutter: self.flutter,
+            flutter_hz: self.flutter_hz,
+            blur: self.blur,
+            brightness: self.brightness,
+            black_level: self.black_level,
+            camera: self.camera.params(),
+        }
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    match args.command {
+        SimCommand::Snow(a) => run_snow(*a),
+        SimCommand::Scene(a) => run_scene(a),
+    }
+}
+
+fn run_scene(_args: SceneArgs) -> anyhow::Result<()> {
+    bail!("`snowkey simulate scene` is not available in this build yet (the scene generator has not landed)")
+}
+
+/// Output formats of `simulate snow`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum OutFormat {
+    Evt3,
+    DsecH5,
+}
+
+fn out_format(path: &Path, forced: Option<&str>) -> anyhow::Result<OutFormat> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    let name = forced.map(|f| f.to_ascii_lowercase()).or(ext);
+    match name.as_deref() {
+        Some("raw") | Some("evt3") => Ok(OutFormat::Evt3),
+        Some("h5") | Some("hdf5") | Some("dsec-h5") => Ok(OutFormat::DsecH5),
+        _ => bail!(
+            "{}: unknown output format (use a .raw or .h5 file, or --format evt3|h5)",
+            path.display()
+        ),
+    }
+}
+
+fn open_sink(path: &Path, format: OutFormat, p: &SnowParams) -> anyhow::Result<Box<dyn EventSink>> {
+    match format {
+        OutFormat::DsecH5 => {
+            let opts = DsecWriteOptions {
+                t_offset: Some(p.start.0),
+                ..DsecWriteOptions::default()
+            };
+            Ok(Box::new(DsecWriter::create(path, opts)?))
+        }
+        OutFormat::Evt3 => bail!(
+            "{}: the EVT 3.0 writer is not in this build yet; write .h5 instead",
+            path.display()
+        ),
+    }
+}
+
+/// Progress lines: an indicatif bar on a terminal, plain lines every 10 % otherwise.
+struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    total: i64,
+    start: i64,
+    next_pct: i64,
+}
+
+impl Progress {
+    fn new(p: &SnowParams) -> Self {
+        let total = p.duration.0.max(1);
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let b = indicatif::ProgressBar::new(total as u64);
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "simulate snow [{bar:40}] {percent}% {msg} (eta {eta})",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            b
+        });
+        Self {
+            bar,
+            total,
+            start: p.start.0,
+            next_pct: 10,
+        }
+    }
+
+    fn update(&mut self, batch: &Events, events_so_far: u64) {
+        let Some(t) = batch.last_t() else { return };
+        let done = (t.0 - self.start).clamp(0, self.total);
+        if let Some(b) = &self.bar {
+            b.set_position(done as u64);
+            b.set_message(format!("{events_so_far} events"));
+        } else if done * 100 / self.total >= self.next_pct {
+            eprintln!(
+                "simulate snow: {}% ({events_so_far} events)",
+                done * 100 / self.total
+            );
+            self.next_pct = done * 100 / self.total / 10 * 10 + 10;
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
+
+fn run_snow(args: SnowArgs) -> anyhow::Result<()> {
+    let params = args.params();
+    params.validate()?;
+    let format = out_format(&args.out, args.format.as_deref())?;
+    let mut sink = open_sink(&args.out, format, &params)?;
+    let mut progress = Progress::new(&params);
+    let clock = Instant::now();
+    let mut written = 0u64;
+    let out = args.out.clone();
+    let summary: SnowSummary = simulate_snow(&params, &mut |batch| {
+        sink.write(&batch)?;
+        written += batch.len() as u64;
+        progress.update(&batch, written);
+        Ok::<(), SimError>(())
+    })
+    .with_context(|| format!("{}: simulation failed", out.display()))?;
+    progress.finish();
+    sink.finish()?;
+    print_summary(&args.out, &params, &summary, clock.elapsed().as_secs_f64());
+    Ok(())
+}
+
+fn print_summary(out: &Path, p: &SnowParams, s: &SnowSummary, wall_s: f64) {
+    let sim_s = p.duration.as_secs_f64();
+    eprintln!(
+        "simulate snow: wrote {}: {} events ({} ON, {} OFF) over {:.3} s of {} sensor: \
+         {:.2} M events/s of recording; {} flakes entered; {:.1} s wall ({:.2} M events/s)",
+        out.display(),
+        s.events,
+        s.on,
+        s.off,
+        sim_s,
+        p.size,
+        s.events as f64 / sim_s / 1e6,
+        s.flakes_entered,
+        wall_s,
+        s.events as f64 / wall_s.max(1e-9) / 1e6,
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Debug, Parser)]
+    struct Wrap {
+        #[command(subcommand)]
+        cmd: SimCommand,
+    }
+
+    #[test]
+    fn cli_defaults_are_the_library_defaults() {
+        let w = Wrap::try_parse_from(["x", "snow", "--out", "a.raw"]).unwrap();
+        let SimCommand::Snow(a) = w.cmd else {
+            panic!("not snow")
+        };
+        assert_eq!(a.params(), SnowParams::default());
+    }
+
+    #[test]
+    fn ranges_and_formats_parse() {
+        assert_eq!(parse_range("1:2.5"), Ok((1.0, 2.5)));
+        assert_eq!(parse_range("3"), Ok((3.0, 3.0)));
+        assert!(parse_range("a:2").is_err());
+        let f = |p: &str, forced| out_format(Path::new(p), forced).ok();
+        assert_eq!(f("a.RAW", None), Some(OutFormat::Evt3));
+        assert_eq!(f("a.h5", None), Some(OutFormat::DsecH5));
+        assert_eq!(f("a.bin", Some("evt3")), Some(OutFormat::Evt3));
+        assert_eq!(f("a.bin", None), None);
+    }
 }

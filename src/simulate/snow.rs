@@ -122,10 +122,11 @@ impl SnowParams {
             self.size.height,
             "must be at least 1",
         )?;
+        let ms = |m: Micros| format!("{} ms", m.0 as f64 / 1000.0);
         check(
             self.duration.0 > 0,
             "--duration-ms",
-            self.duration,
+            ms(self.duration),
             "must be > 0",
         )?;
         check(self.start.0 >= 0, "--start-us", self.start, "must be >= 0")?;
@@ -135,7 +136,12 @@ impl SnowParams {
             self.step,
             "must be > 0 (e.g. 100-250)",
         )?;
-        check(self.chunk.0 > 0, "--chunk-ms", self.chunk, "must be > 0")?;
+        check(
+            self.chunk.0 > 0,
+            "--chunk-ms",
+            ms(self.chunk),
+            "must be > 0",
+        )?;
         let d = self.density;
         check(fin(d) && d >= 0.0, "--density", d, "must be a number >= 0")?;
         check(d <= 1e6, "--density", d, "at most 1e6 flakes in view")?;
