@@ -1,9 +1,22 @@
 //! Readers and writers of event files and images. Each codec lives in its own module behind
 //! [`EventSource`] / [`EventSink`]; [`open_events`] detects the format from content.
 
+pub mod atomic;
+pub mod csv;
+pub mod detect;
+mod dispatch;
 pub mod dsec;
 pub mod evsnow_h5;
 pub mod images;
+pub mod npy;
+pub mod npy_header;
+pub mod npz;
+pub mod prophesee;
+
+pub use dispatch::{
+    create_sink, open_events, read_all, Column, CsvHeader, CsvOptions, DecodeReport, Format,
+    OpenOptions, TimeUnit,
+};
 
 use crate::events::{Events, SensorSize};
 use std::path::{Path, PathBuf};
@@ -66,6 +79,10 @@ pub trait EventSource: Send {
     /// Events dropped by documented, counted repairs so far (e.g. outside the geometry).
     fn dropped(&self) -> u64 {
         0
+    }
+    /// Counted repairs and notes so far (see [`DecodeReport`]).
+    fn report(&self) -> DecodeReport {
+        DecodeReport::default()
     }
 }
 
