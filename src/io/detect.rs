@@ -130,24 +130,13 @@ pub fn detect(path: &Path, probe: &[u8]) -> Result<Detected, IoError> {
 
 /// Tell DSEC (`/events/x`), EVSnow (root `x`) and Metavision (`/CD/events`) apart.
 pub fn hdf5_layout(path: &Path) -> Result<Format, IoError> {
-    let f = hdf5::File::open(path).map_err(|e| IoError::Hdf5 {
-        path: path.to_path_buf(),
-        object: "/".into(),
-        message: e.to_string(),
-    })?;
-    let has = |name: &str| f.link_exists(name);
-    if has("CD")
-        && f.group("CD")
-            .map(|g| g.link_exists("events"))
-            .unwrap_or(false)
-    {
+    use super::dsec::h5util;
+    let f = h5util::open_file(path, 1 << 20)?;
+    let has = |name: &str| h5util::link_exists(&f, name);
+    if has("CD/events") {
         return Ok(Format::MetavisionH5);
     }
-    if has("events")
-        && f.group("events")
-            .map(|g| g.link_exists("x"))
-            .unwrap_or(false)
-    {
+    if has("events/x") && has("events/t") {
         return Ok(Format::DsecH5);
     }
     if ["x", "y", "t", "p"].iter().all(|n| has(n)) {

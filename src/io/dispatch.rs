@@ -265,13 +265,16 @@ fn open_as(
         Format::Csv => csv::open_csv(path, opened, &opts.csv, opts.size),
         Format::Npy => npy::open_npy(path, opened, &opts.csv, opts.size),
         Format::Npz => npy::open_npz(path, &opts.csv, opts.size),
-        Format::DsecH5 | Format::EvsnowH5 => Err(IoError::Unsupported {
-            path: path.to_path_buf(),
-            message: format!(
-                "{} files are read by the io::dsec module, which is not in this build yet",
-                format.describe()
-            ),
-        }),
+        Format::DsecH5 => {
+            drop(opened);
+            let src = super::dsec::DsecEventFile::open(path)?.into_source();
+            Ok(clip(Box::new(src), opts.size))
+        }
+        Format::EvsnowH5 => {
+            drop(opened);
+            let src = super::evsnow_h5::EvsnowH5Reader::open(path)?;
+            Ok(clip(Box::new(src), opts.size))
+        }
         Format::MetavisionH5 => Err(detect::metavision_error(path)),
     }
 }
@@ -316,13 +319,17 @@ pub fn create_sink(
         Format::Csv => Box::new(csv::CsvSink::create(path)?),
         Format::Npy => Box::new(npy::NpySink::create(path)?),
         Format::Npz => Box::new(npy::NpzSink::create(path)?),
-        Format::DsecH5 | Format::EvsnowH5 | Format::MetavisionH5 => {
+        Format::DsecH5 => Box::new(super::dsec::DsecWriter::create(
+            path,
+            super::dsec::DsecWriteOptions::default(),
+        )?),
+        Format::EvsnowH5 => Box::new(super::evsnow_h5::EvsnowH5Writer::create(path, false)?),
+        Format::MetavisionH5 => {
             return Err(IoError::Unsupported {
                 path: path.to_path_buf(),
-                message: format!(
-                    "writing {} is not available in this build",
-                    format.describe()
-                ),
+                message: "writing Metavision HDF5 (ECF) is not supported; write RAW (.raw) \
+                          instead"
+                    .into(),
             })
         }
     })
@@ -349,6 +356,49 @@ impl EventSource for WithNotes {
         let mut notes = self.notes.clone();
         notes.append(&mut r.notes);
         r.notes = notes;
+        r
+    }
+}
+
+/// With a size override, drop (and count) events outside it; HDF5 files declare no size.
+fn clip(src: Box<dyn EventSource>, size: Option<SensorSize>) -> Box<dyn EventSource> {
+    match size {
+        None => src,
+        Some(size) => Box::new(Clip {
+            inner: src,
+            size,
+            dropped: 0,
+        }),
+    }
+}
+
+struct Clip {
+    inner: Box<dyn EventSource>,
+    size: SensorSize,
+    dropped: u64,
+}
+
+impl EventSource for Clip {
+    fn sensor_size(&self) -> Option<SensorSize> {
+        Some(self.size)
+    }
+    fn next_batch(&mut self, max: usize) -> Result<Option<Events>, IoError> {
+        let Some(mut b) = self.inner.next_batch(max)? else {
+            return Ok(None);
+        };
+        let before = b.len();
+        let (w, h) = (self.size.width, self.size.height);
+        let (xs, ys) = (b.x.clone(), b.y.clone());
+        b.retain_by_index(|i| xs[i] < w && ys[i] < h);
+        self.dropped += (before - b.len()) as u64;
+        Ok(Some(b))
+    }
+    fn dropped(&self) -> u64 {
+        self.inner.dropped() + self.dropped
+    }
+    fn report(&self) -> DecodeReport {
+        let mut r = self.inner.report();
+        r.dropped_outside += self.dropped;
         r
     }
 }

@@ -8,6 +8,7 @@ pub mod evt3_write;
 pub mod header;
 pub mod raw;
 mod sinks;
+pub mod synth;
 
 pub use dat::DatDecoder;
 pub use evt2::{encode_evt2, Evt2Decoder, Evt2Encoder};
