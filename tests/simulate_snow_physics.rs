@@ -1,6 +1,7 @@
 //! The simulated snow looks like snow: streaks in x-y-t, ON on the leading edge and OFF on
 //! the trailing edge, ON before OFF at a pixel, occlusion growing with density.
 
+use snowkey::composite::presence::{covered_us, PresenceParams};
 use snowkey::simulate::{simulate_snow_to_events, CameraParams, SnowParams};
 use snowkey::{Events, Micros, SensorSize};
 
@@ -166,30 +167,36 @@ fn at_a_pixel_a_flake_gives_on_events_first_and_off_events_last() {
 }
 
 /// Fraction of pixels occluded during `[t0, t1]` by the presence rule of
-/// spec/compositing.md §4 (w = 500 µs, m = 10 ms), computed here independently.
+/// spec/compositing.md §4 (w = 500 µs, m = 10 ms), computed here independently of
+/// `snowkey::composite::presence`.
 fn occluded_fraction(e: &Events, size: SensorSize, t0: i64, t1: i64) -> f64 {
     let (w, m) = (500, 10_000);
     let mut occ = vec![false; size.pixels()];
-    let mut last_on: Vec<Option<i64>> = vec![None; size.pixels()]; // first ON since last OFF
+    let mut ons: Vec<Vec<i64>> = vec![Vec::new(); size.pixels()]; // ONs since the last OFF
+    let overlaps = |a: i64, b: i64| a.max(t0) < b.min(t1); // positive measure
     for i in 0..e.len() {
         let (px, t) = (size.index(e.x[i], e.y[i]), e.t[i]);
-        if t + w >= t0 && t - w <= t1 {
+        if overlaps(t - w, t + w) {
             occ[px] = true;
         }
         if e.p[i] == 1 {
-            if last_on[px].is_none_or(|on| t - on > m) {
-                last_on[px] = Some(t);
-            }
+            ons[px].push(t);
         } else {
-            if let Some(on) = last_on[px] {
-                if t - on <= m && on <= t1 && t >= t0 {
+            if let Some(&on) = ons[px].iter().find(|&&on| t - on <= m) {
+                if overlaps(on, t) {
                     occ[px] = true;
                 }
             }
-            last_on[px] = None;
+            ons[px].clear();
         }
     }
     occ.iter().filter(|&&o| o).count() as f64 / occ.len() as f64
+}
+
+/// The same with the compositor's `covered_us` (mask: coverage > 0).
+fn occluded_fraction_presence(e: &Events, size: SensorSize, t0: i64, t1: i64) -> f64 {
+    let c = covered_us(e, size, Micros(t0), Micros(t1), PresenceParams::default());
+    c.iter().filter(|&&v| v > 0).count() as f64 / c.len() as f64
 }
 
 #[test]
@@ -206,6 +213,11 @@ fn occluded_pixel_fraction_grows_with_density() {
         });
         let e = simulate_snow_to_events(&p).unwrap();
         let f = occluded_fraction(&e, p.size, 40_000, 50_000);
+        let g = occluded_fraction_presence(&e, p.size, 40_000, 50_000);
+        assert!(
+            (f - g).abs() <= 1e-3 * f.max(1e-3),
+            "density {density}: {f} vs {g}"
+        );
         eprintln!("density {density}: occluded {f}");
         fractions.push(f);
         assert!(

@@ -8,7 +8,8 @@
 //! a per-pixel mismatch drawn once from the seed. A crossing less than `refractory` after
 //! the pixel's previous event is not reported (the reference still moves). Background
 //! activity (Poisson, per pixel) and a few hot pixels are added from a seeded stream per
-//! frame. The output of a step is sorted by (t, pixel index); steps cover `(t_prev, t]`, so
+//! frame. The output of a step is sorted by (t, pixel index, polarity); steps cover
+//! `(t_prev, t]`, so
 //! the concatenation of steps is time-sorted.
 
 use super::{sub_seed, SimError};
@@ -91,17 +92,27 @@ pub struct EventCamera {
     size: SensorSize,
     params: CameraParams,
     noise_seed: u64,
-    thr_on: Vec<f32>,
-    thr_off: Vec<f32>,
-    reference: Vec<f32>,
-    prev_log: Vec<f32>,
-    last_event: Vec<i64>,
+    px: Vec<Pixel>,
     hot: Vec<u32>,
     prev_t: Option<Micros>,
     frame_index: u64,
     all_pixels: Vec<u32>,
-    scratch: Vec<(i64, u32, u32, u8)>,
+    /// Events of the current step as `(t - t_prev) << 33 | pixel << 1 | p`.
+    scratch: Vec<u64>,
 }
+
+/// State of one pixel, kept together for cache locality.
+#[derive(Debug, Clone, Copy)]
+struct Pixel {
+    reference: f32,
+    prev: f32,
+    thr_on: f32,
+    thr_off: f32,
+    last_event: i64,
+}
+
+/// Longest time between two frames (the step's events are sorted on 31-bit offsets).
+pub const MAX_FRAME_GAP: Micros = Micros((1 << 31) - 1);
 
 impl EventCamera {
     /// A camera of `size` pixels; thresholds, hot pixels and noise come from `rng_seed`.
@@ -123,11 +134,17 @@ impl EventCamera {
             size,
             params,
             noise_seed: sub_seed(rng_seed, &["camera", "noise"]),
-            thr_on,
-            thr_off,
-            reference: vec![0.0; n],
-            prev_log: vec![0.0; n],
-            last_event: vec![i64::MIN / 2; n],
+            px: thr_on
+                .into_iter()
+                .zip(thr_off)
+                .map(|(thr_on, thr_off)| Pixel {
+                    reference: 0.0,
+                    prev: 0.0,
+                    thr_on,
+                    thr_off,
+                    last_event: i64::MIN / 2,
+                })
+                .collect(),
             hot,
             prev_t: None,
             frame_index: 0,
@@ -164,7 +181,7 @@ impl EventCamera {
 
     /// Feed a full log-intensity frame (row-major, `width * height`) taken at `t`. The
     /// first frame only sets the reference levels; later frames append the events of
-    /// `(t_prev, t]` to `out`, sorted by (t, pixel index).
+    /// `(t_prev, t]` to `out`, sorted by (t, pixel index, polarity).
     pub fn step(&mut self, t: Micros, log_frame: &[f32], out: &mut Events) -> Result<(), SimError> {
         let n = self.size.pixels() as u32;
         let mut all = std::mem::take(&mut self.all_pixels);
@@ -193,13 +210,22 @@ impl EventCamera {
             });
         }
         let Some(t_prev) = self.prev_t else {
-            self.reference.copy_from_slice(log_frame);
-            self.prev_log.copy_from_slice(log_frame);
+            for (px, &l) in self.px.iter_mut().zip(log_frame) {
+                px.reference = l;
+                px.prev = l;
+            }
             self.prev_t = Some(t);
             return Ok(());
         };
         if t <= t_prev {
             return Err(SimError::TimeNotIncreasing { prev: t_prev, t });
+        }
+        if t - t_prev > MAX_FRAME_GAP {
+            return Err(SimError::FrameGap {
+                prev: t_prev,
+                t,
+                max: MAX_FRAME_GAP,
+            });
         }
         self.scratch.clear();
         for &i in changed {
@@ -216,8 +242,10 @@ impl EventCamera {
         self.add_noise(t_prev, t);
         self.scratch.sort_unstable();
         let w = self.size.width as u32;
-        for &(te, pix, _, p) in &self.scratch {
-            out.push((pix % w) as u16, (pix / w) as u16, te, p);
+        for &key in &self.scratch {
+            let pix = ((key >> 1) & 0xffff_ffff) as u32;
+            let te = t_prev.0 + (key >> 33) as i64;
+            out.push((pix % w) as u16, (pix / w) as u16, te, (key & 1) as u8);
         }
         self.prev_t = Some(t);
         Ok(())
@@ -226,14 +254,15 @@ impl EventCamera {
     /// Threshold crossings of pixel `i` between the previous level and `l`.
     #[inline]
     fn pixel_crossings(&mut self, i: usize, t_prev: Micros, t: Micros, l: f32) {
-        let r = self.reference[i];
-        let prev = self.prev_log[i];
-        self.prev_log[i] = l;
+        let px = &mut self.px[i];
+        let r = px.reference;
+        let prev = px.prev;
+        px.prev = l;
         let d = l - r;
-        let (thr, sign, p) = if d >= self.thr_on[i] {
-            (self.thr_on[i], 1.0f32, 1u8)
-        } else if -d >= self.thr_off[i] {
-            (self.thr_off[i], -1.0f32, 0u8)
+        let (thr, sign, p) = if d >= px.thr_on {
+            (px.thr_on, 1.0f32, 1u64)
+        } else if -d >= px.thr_off {
+            (px.thr_off, -1.0f32, 0u64)
         } else {
             return;
         };
@@ -249,12 +278,13 @@ impl EventCamera {
                 1.0
             };
             let te = (t_prev.0 + (frac * dt).ceil() as i64).clamp(t_prev.0 + 1, t.0);
-            if te - self.last_event[i] >= refractory {
-                self.last_event[i] = te;
-                self.scratch.push((te, i as u32, k, p));
+            if te - px.last_event >= refractory {
+                px.last_event = te;
+                self.scratch
+                    .push(((te - t_prev.0) as u64) << 33 | (i as u64) << 1 | p);
             }
         }
-        self.reference[i] = r + sign * thr * count as f32;
+        px.reference = r + sign * thr * count as f32;
     }
 
     /// Background activity and hot pixels of `(t_prev, t]`, from this frame's own stream.
@@ -264,13 +294,11 @@ impl EventCamera {
         rng.set_stream(self.frame_index);
         let n = self.size.pixels() as u32;
         let ba = poisson(&mut rng, self.params.background_rate_hz * n as f64 * dt_s);
-        let mut seq = u32::MAX / 2;
         for _ in 0..ba {
             let pix = rng.random_range(0..n);
             let te = rng.random_range(t_prev.0 + 1..=t.0);
             let p = rng.random_range(0..2u8);
-            self.push_noise(te, pix, seq, p);
-            seq += 1;
+            self.push_noise(t_prev, te, pix, p);
         }
         for h in 0..self.hot.len() {
             let pix = self.hot[h];
@@ -278,17 +306,17 @@ impl EventCamera {
             for _ in 0..k {
                 let te = rng.random_range(t_prev.0 + 1..=t.0);
                 let p = rng.random_range(0..2u8);
-                self.push_noise(te, pix, seq, p);
-                seq += 1;
+                self.push_noise(t_prev, te, pix, p);
             }
         }
     }
 
-    fn push_noise(&mut self, te: i64, pix: u32, seq: u32, p: u8) {
-        let last = &mut self.last_event[pix as usize];
+    fn push_noise(&mut self, t_prev: Micros, te: i64, pix: u32, p: u8) {
+        let last = &mut self.px[pix as usize].last_event;
         if (te - *last).abs() >= self.params.refractory.0 {
             *last = (*last).max(te);
-            self.scratch.push((te, pix, seq, p));
+            let key = ((te - t_prev.0) as u64) << 33 | (pix as u64) << 1 | p as u64;
+            self.scratch.push(key);
         }
     }
 }

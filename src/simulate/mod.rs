@@ -30,6 +30,12 @@ pub enum SimError {
     TimeNotIncreasing { prev: Micros, t: Micros },
     #[error(transparent)]
     Io(#[from] crate::io::IoError),
+    #[error("frame time {t} is more than {max} after the previous frame ({prev}); feed frames closer together")]
+    FrameGap {
+        prev: Micros,
+        t: Micros,
+        max: Micros,
+    },
     #[error("{0}")]
     Sink(String),
 }
