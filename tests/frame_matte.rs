@@ -30,6 +30,12 @@ fn matte_equals_presence_coverage() {
     assert_eq!(m.to_u16(), enc);
     let mask: Vec<u8> = want.iter().map(|&c| if c > 0 { 255 } else { 0 }).collect();
     assert_eq!(m.mask(0.0), mask);
+    // Independent values (§4): pixel (1, 0) is covered over [500, 4500] (ON..OFF plus
+    // the +-500 µs windows), pixel (2, 1) over [2000, 3000].
+    assert_eq!(m.covered_us[1], 4000);
+    assert_eq!(m.covered_us[4 + 2], 1000);
+    assert_eq!(m.covered_us.iter().filter(|&&c| c > 0).count(), 2);
+    assert_eq!(m.to_u16()[1], ((2 * 4000 * 65535 + 6000) / 12000) as u16);
 }
 
 #[test]
