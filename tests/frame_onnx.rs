@@ -62,7 +62,9 @@ fn inference_numbers_match_python_onnxruntime() {
         .fold(0.0f32, f32::max);
     assert!(max_diff <= 1e-5, "max |diff| vs Python ORT = {max_diff}");
     // The output is not trivial: it varies across the map.
-    let (lo, hi) = got.iter().fold((f32::MAX, f32::MIN), |(l, h), &v| (l.min(v), h.max(v)));
+    let (lo, hi) = got
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(l, h), &v| (l.min(v), h.max(v)));
     assert!(hi - lo > 1e-3, "output range {lo}..{hi}");
 
     // Two threads give the same numbers.

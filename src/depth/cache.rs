@@ -54,7 +54,10 @@ impl<S: DepthSource> CachedDepth<S> {
 
     /// `(hits, misses)` so far.
     pub fn stats(&self) -> (u64, u64) {
-        (self.hits.load(Ordering::Relaxed), self.misses.load(Ordering::Relaxed))
+        (
+            self.hits.load(Ordering::Relaxed),
+            self.misses.load(Ordering::Relaxed),
+        )
     }
 
     pub fn inner(&self) -> &S {
@@ -94,6 +97,10 @@ impl<S: DepthSource> DepthSource for CachedDepth<S> {
     }
 
     fn describe(&self) -> String {
-        format!("{} (cached in {})", self.inner.describe(), self.dir.display())
+        format!(
+            "{} (cached in {})",
+            self.inner.describe(),
+            self.dir.display()
+        )
     }
 }

@@ -55,7 +55,12 @@ pub fn densify(z: &mut [f32], (w, h): (usize, usize), fill: FillParams) -> usize
                 for dy in -1i64..=1 {
                     for dx in -1i64..=1 {
                         let (xx, yy) = (x as i64 + dx, y as i64 + dy);
-                        if (dx, dy) == (0, 0) || xx < 0 || yy < 0 || xx >= w as i64 || yy >= h as i64 {
+                        if (dx, dy) == (0, 0)
+                            || xx < 0
+                            || yy < 0
+                            || xx >= w as i64
+                            || yy >= h as i64
+                        {
                             continue;
                         }
                         let v = prev[yy as usize * w + xx as usize];
@@ -100,7 +105,9 @@ fn need_q(cam: &CamToCam, q: Option<Matrix4<f64>>, key: &str) -> Result<Matrix4<
 fn to_depth(q: &Matrix4<f64>, disp: &[f32]) -> Vec<f32> {
     disp.iter()
         .map(|&d| match d > 0.0 {
-            true => depth_from_disparity(q, d as f64).filter(|z| *z > 0.0).map_or(0.0, |z| z as f32),
+            true => depth_from_disparity(q, d as f64)
+                .filter(|z| *z > 0.0)
+                .map_or(0.0, |z| z as f32),
             false => 0.0,
         })
         .collect()
@@ -108,15 +115,26 @@ fn to_depth(q: &Matrix4<f64>, disp: &[f32]) -> Vec<f32> {
 
 impl DsecDisparityDepth {
     /// Read `path` (camRect0- or camRect1-sized) and build the dense camRect0 depth.
-    pub fn from_png(path: &Path, cam: &CamToCam, fill: FillParams, z_far_m: f64) -> Result<Self, DepthError> {
+    pub fn from_png(
+        path: &Path,
+        cam: &CamToCam,
+        fill: FillParams,
+        z_far_m: f64,
+    ) -> Result<Self, DepthError> {
         let (w, h, disp) = read_disparity_png(path)?;
         let r0 = cam.cam_rect0.resolution;
         let r1 = cam.cam_rect1.resolution;
         let (tw, th) = (r0.0 as usize, r0.1 as usize);
         let mut z = if (w, h) == r0 {
-            to_depth(&need_q(cam, cam.q_events, "disparity_to_depth.cams_03")?, &disp)
+            to_depth(
+                &need_q(cam, cam.q_events, "disparity_to_depth.cams_03")?,
+                &disp,
+            )
         } else if (w, h) == r1 {
-            let zf = to_depth(&need_q(cam, cam.q_frames, "disparity_to_depth.cams_12")?, &disp);
+            let zf = to_depth(
+                &need_q(cam, cam.q_frames, "disparity_to_depth.cams_12")?,
+                &disp,
+            );
             let hm = event_view_homography(cam)?;
             let mut z = vec![0.0f32; tw * th];
             for v in 0..th {

@@ -16,7 +16,9 @@ pub struct KnownDepth {
 impl KnownDepth {
     /// `<seq>/depth/event/NNNNNN.exr` for frame `index`.
     pub fn frame_path(seq: &Path, index: usize) -> PathBuf {
-        seq.join("depth").join("event").join(format!("{index:06}.exr"))
+        seq.join("depth")
+            .join("event")
+            .join(format!("{index:06}.exr"))
     }
 
     /// Load the known depth of frame `index` of a synthetic sequence.

@@ -91,7 +91,11 @@ pub enum DepthError {
 
 /// Bilinear resize of a single-channel plane with half-pixel centres (like
 /// `cv2.resize(INTER_LINEAR)` and `F.interpolate(align_corners=False)`), edges clamped.
-pub fn resize_bilinear(src: &[f32], (sw, sh): (usize, usize), (dw, dh): (usize, usize)) -> Vec<f32> {
+pub fn resize_bilinear(
+    src: &[f32],
+    (sw, sh): (usize, usize),
+    (dw, dh): (usize, usize),
+) -> Vec<f32> {
     let mut out = vec![0.0f32; dw * dh];
     if sw == 0 || sh == 0 || src.len() != sw * sh {
         return out;

@@ -190,15 +190,23 @@ impl OnnxDepth {
 
     /// Run the model on an already preprocessed input; returns the raw output map and its
     /// `(width, height)`.
-    pub fn infer(&self, x: Vec<f32>, (w, h): (usize, usize)) -> Result<(Vec<f32>, (usize, usize)), DepthError> {
+    pub fn infer(
+        &self,
+        x: Vec<f32>,
+        (w, h): (usize, usize),
+    ) -> Result<(Vec<f32>, (usize, usize)), DepthError> {
         self.check_input((w, h))?;
         let inf = |m: String| DepthError::Inference {
             path: self.path.clone(),
             message: m,
         };
-        let arr = ndarray::Array4::from_shape_vec((1, 3, h, w), x).map_err(|e| inf(e.to_string()))?;
+        let arr =
+            ndarray::Array4::from_shape_vec((1, 3, h, w), x).map_err(|e| inf(e.to_string()))?;
         let tensor = TensorRef::from_array_view(&arr).map_err(|e| inf(e.to_string()))?;
-        let mut session = self.session.lock().map_err(|_| inf("session lock poisoned".into()))?;
+        let mut session = self
+            .session
+            .lock()
+            .map_err(|_| inf("session lock poisoned".into()))?;
         let outputs = session
             .run(ort::inputs![self.input_name.as_str() => tensor])
             .map_err(|e| inf(e.to_string()))?;
@@ -210,7 +218,10 @@ impl OnnxDepth {
         let n = dims.len();
         let (oh, ow) = (dims[n - 2] as usize, dims[n - 1] as usize);
         if oh == 0 || ow == 0 || data.len() != oh * ow {
-            return Err(inf(format!("output shape {dims:?} holds {} values", data.len())));
+            return Err(inf(format!(
+                "output shape {dims:?} holds {} values",
+                data.len()
+            )));
         }
         Ok((data.to_vec(), (ow, oh)))
     }
@@ -237,7 +248,10 @@ impl DepthSource for OnnxDepth {
 
     fn cache_identity(&self) -> Option<String> {
         let preset = serde_json::to_string(&self.preset).ok()?;
-        Some(format!("onnx:{}:{preset}:{}", self.model_sha256, self.options.z_far_m))
+        Some(format!(
+            "onnx:{}:{preset}:{}",
+            self.model_sha256, self.options.z_far_m
+        ))
     }
 
     fn kind(&self) -> crate::render::DepthKind {

@@ -11,9 +11,11 @@ fn lib_in_capi(pkg_dir: &Path) -> Option<PathBuf> {
         .ok()?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| {
-            p.file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(|n| n.starts_with("libonnxruntime.so") || n == "libonnxruntime.dylib" || n == "onnxruntime.dll")
+            p.file_name().and_then(|n| n.to_str()).is_some_and(|n| {
+                n.starts_with("libonnxruntime.so")
+                    || n == "libonnxruntime.dylib"
+                    || n == "onnxruntime.dll"
+            })
         })
         .collect();
     found.sort();
@@ -23,7 +25,10 @@ fn lib_in_capi(pkg_dir: &Path) -> Option<PathBuf> {
 /// Ask a Python interpreter where its `onnxruntime` package lives.
 fn from_python(python: &str) -> Option<PathBuf> {
     let out = std::process::Command::new(python)
-        .args(["-c", "import onnxruntime, os; print(os.path.dirname(onnxruntime.__file__))"])
+        .args([
+            "-c",
+            "import onnxruntime, os; print(os.path.dirname(onnxruntime.__file__))",
+        ])
         .stderr(std::process::Stdio::null())
         .output()
         .ok()?;
@@ -36,7 +41,11 @@ fn from_python(python: &str) -> Option<PathBuf> {
 
 /// `site-packages` folders to glob when no interpreter answers.
 fn site_packages_roots() -> Vec<PathBuf> {
-    let mut roots = vec![PathBuf::from(".venv/lib"), PathBuf::from("/usr/lib"), PathBuf::from("/usr/local/lib")];
+    let mut roots = vec![
+        PathBuf::from(".venv/lib"),
+        PathBuf::from("/usr/lib"),
+        PathBuf::from("/usr/local/lib"),
+    ];
     if let Some(h) = std::env::var_os("HOME") {
         roots.push(PathBuf::from(h).join(".local/lib"));
     }
@@ -45,7 +54,9 @@ fn site_packages_roots() -> Vec<PathBuf> {
     }
     let mut out = Vec::new();
     for r in roots {
-        let Ok(rd) = std::fs::read_dir(&r) else { continue };
+        let Ok(rd) = std::fs::read_dir(&r) else {
+            continue;
+        };
         for e in rd.flatten() {
             let name = e.file_name();
             if name.to_string_lossy().starts_with("python3") {
@@ -91,7 +102,9 @@ pub fn find_onnxruntime(explicit: Option<&Path>) -> Result<PathBuf, DepthError> 
             return Ok(p);
         }
     }
-    tried.push("site-packages/onnxruntime/capi under .venv, /usr/lib, /usr/local/lib, ~/.local/lib".into());
+    tried.push(
+        "site-packages/onnxruntime/capi under .venv, /usr/lib, /usr/local/lib, ~/.local/lib".into(),
+    );
     Err(DepthError::OrtNotFound {
         tried: tried.join("; "),
     })
@@ -101,14 +114,19 @@ static ENV: OnceLock<Result<(PathBuf, ort::environment::Environment), String>> =
 
 /// The process-wide ONNX Runtime environment, loading the library on first use. The
 /// library can be loaded only once per process: later calls reuse it.
-pub(crate) fn environment(explicit: Option<&Path>) -> Result<&'static ort::environment::Environment, DepthError> {
+pub(crate) fn environment(
+    explicit: Option<&Path>,
+) -> Result<&'static ort::environment::Environment, DepthError> {
     let path = match ENV.get() {
         Some(_) => PathBuf::new(),
         None => find_onnxruntime(explicit)?,
     };
     let r = ENV.get_or_init(|| {
         let b = ort::init_from(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let env = b.with_name("snowkey").build().map_err(|e| format!("{}: {e}", path.display()))?;
+        let env = b
+            .with_name("snowkey")
+            .build()
+            .map_err(|e| format!("{}: {e}", path.display()))?;
         Ok((path.clone(), env))
     });
     match r {

@@ -136,9 +136,14 @@ impl Preset {
             return bad(format!("stride {} must be within 1..=1024", self.stride));
         }
         if !self.keep_aspect && (w % self.stride != 0 || h % self.stride != 0) {
-            return bad(format!("input {w} x {h} is not a multiple of stride {}", self.stride));
+            return bad(format!(
+                "input {w} x {h} is not a multiple of stride {}",
+                self.stride
+            ));
         }
-        if self.std.iter().any(|&s| s.is_nan() || s <= 0.0) || self.mean.iter().any(|m| !m.is_finite()) {
+        if self.std.iter().any(|&s| s.is_nan() || s <= 0.0)
+            || self.mean.iter().any(|m| !m.is_finite())
+        {
             return bad("std must be > 0 and mean finite".into());
         }
         Ok(())
@@ -176,7 +181,11 @@ mod tests {
         let da = Preset::depth_anything_v2().input_size((640, 480));
         assert_eq!(da, (686, 518));
         assert_eq!(da.0 % 14, 0);
-        for p in [Preset::dpt(), Preset::midas_small(), Preset::depth_anything_v2()] {
+        for p in [
+            Preset::dpt(),
+            Preset::midas_small(),
+            Preset::depth_anything_v2(),
+        ] {
             p.validate().unwrap();
         }
         let mut c = Preset::dpt();

@@ -3,11 +3,13 @@
 //! [0, 1] in the target frame; arithmetic in f64.
 
 mod blur;
+mod frame;
 mod haze;
 mod snow;
 
 pub use crate::io::images::{Grey, Rgb};
 pub use blur::{gaussian_blur, gaussian_kernel};
+pub use frame::{render_frame, FrameOutputs, FrameParams};
 pub use haze::{haze, haze_pixel, normalised_depth, transmission, DepthKind, DEFAULT_Z_FAR_M};
 pub use snow::{
     brightness, coverage_matte, occluded_luminance, snowy, Blend, Lighting, Matte, SnowLight,
