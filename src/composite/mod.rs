@@ -6,6 +6,7 @@
 //! - [`stream`]: [`Compositor`], the streaming operator (bounded look-ahead `max(w, m)`).
 //! - [`composite`]: the in-memory entry point (the same operator fed in one batch).
 
+mod merge;
 pub mod presence;
 pub mod rules;
 pub mod stream;
@@ -166,6 +167,14 @@ impl CompositeParams {
                 "must be > 0 µs",
             );
         }
+        for (key, v) in [
+            ("overlap_window_us", self.overlap_window_us),
+            ("max_occlusion_us", self.max_occlusion_us),
+        ] {
+            if v > merge::MAX_WINDOW_US {
+                return bad(key, v.to_string(), "must be at most 536870912 µs (2^29)");
+            }
+        }
         if !(self.contrast >= 0.0 && self.contrast.is_finite()) {
             return bad(
                 "contrast",
@@ -230,12 +239,6 @@ impl Composited {
 
     pub fn is_empty(&self) -> bool {
         self.labels.is_empty()
-    }
-
-    #[inline]
-    pub(crate) fn push(&mut self, x: u16, y: u16, t: i64, p: u8, label: u8) {
-        self.events.push(x, y, t, p);
-        self.labels.push(label);
     }
 
     /// Forget the events (keep the counts and the capacity).

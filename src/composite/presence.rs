@@ -109,23 +109,45 @@ impl SnowTrack {
     /// Append one event (inside the sensor, in stream order) and pair it if it is an OFF.
     #[inline]
     pub fn push(&mut self, x: u16, y: u16, t: i64, p: u8) {
-        let g = self.end();
-        let px = y as usize * self.width + x as usize;
+        self.x.push(x);
+        self.y.push(y);
+        self.t.push(t);
+        self.p.push(p);
+        self.pair_new(self.t.len() - 1);
+    }
+
+    /// Append a whole batch.
+    pub fn extend(&mut self, ev: &Events) {
+        let start = self.t.len();
+        self.x.extend_from_slice(&ev.x);
+        self.y.extend_from_slice(&ev.y);
+        self.t.extend_from_slice(&ev.t);
+        self.p.extend_from_slice(&ev.p);
+        self.prev.reserve(ev.len());
+        self.pair_end.reserve(ev.len());
+        for i in start..self.t.len() {
+            self.pair_new(i);
+        }
+    }
+
+    /// Pairing of the event just stored at local position `i`: an ON joins its pixel's
+    /// pending ONs; an OFF closes them, marking the first ON within `m` with its time.
+    #[inline(always)]
+    fn pair_new(&mut self, i: usize) {
+        let g = self.base + i as u64;
+        let t = self.t[i];
+        let px = self.y[i] as usize * self.width + self.x[i] as usize;
         let mut prev = NONE;
-        if p != 0 {
+        if self.p[i] != 0 {
             prev = self.pending[px];
             self.pending[px] = g;
         } else {
             let k = std::mem::replace(&mut self.pending[px], NONE);
             if let Some(start) = self.first_on_within(k, t) {
-                let i = (start - self.base) as usize;
-                self.pair_end[i] = t;
+                let j = (start - self.base) as usize;
+                self.pair_end[j] = t;
             }
         }
-        self.x.push(x);
-        self.y.push(y);
-        self.t.push(t);
-        self.p.push(p);
         self.prev.push(prev);
         self.pair_end.push(NO_PAIR);
     }
@@ -150,13 +172,6 @@ impl SnowTrack {
             } else {
                 return Some(k);
             }
-        }
-    }
-
-    /// Append a whole batch.
-    pub fn extend(&mut self, ev: &Events) {
-        for i in 0..ev.len() {
-            self.push(ev.x[i], ev.y[i], ev.t[i], ev.p[i]);
         }
     }
 

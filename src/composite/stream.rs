@@ -9,8 +9,9 @@
 //! intervals `[t_on, t_off]` when it reaches `t_on`; a background event at `t` is occluded
 //! iff `occ_end >= t` (every interval that started by `t` has been applied).
 
-use super::presence::{SnowTrack, NO_PAIR};
-use super::rules::{pixel_flags, ThinningStream, INVERT, KEEP};
+use super::merge::{Cursor, PixelState};
+use super::presence::SnowTrack;
+use super::rules::pixel_flags;
 use super::{CompositeError, CompositeParams, Composited, Counts, Frame};
 use crate::events::{Events, EventsError, SensorSize};
 
@@ -21,20 +22,10 @@ use crate::events::{Events, EventsError, SensorSize};
 #[derive(Debug)]
 pub struct Compositor {
     size: SensorSize,
-    width: usize,
-    w: i64,
     look_ahead: i64,
-    refractory: i64,
-    flags: Vec<u8>,
-    keep: Vec<f64>,
-    thin: Option<ThinningStream>,
+    px: PixelState,
     track: SnowTrack,
-    occ_end: Vec<i64>,
-    refr_last: Vec<i64>,
-    /// Global snow indices: next window to apply, next pair to apply, next to emit.
-    next_window: u64,
-    next_pair: u64,
-    next_emit: u64,
+    cur: Cursor,
     bg_buf: Events,
     /// Global index (in the background input) of `bg_buf[0]`.
     bg_base: u64,
@@ -84,19 +75,21 @@ impl Compositor {
         let pp = params.presence();
         Ok(Self {
             size: frame.size,
-            width: frame.size.width as usize,
-            w: params.overlap_window_us,
             look_ahead: pp.look_ahead().0,
-            refractory: params.refractory_us,
-            flags,
-            keep,
-            thin,
+            px: PixelState {
+                width: frame.size.width as usize,
+                w: params.overlap_window_us,
+                refractory: params.refractory_us,
+                flags,
+                keep,
+                thin,
+                occ_end: vec![i32::MIN; n],
+                origin: None,
+                active: vec![0; n.div_ceil(64)],
+                refr_last: vec![i64::MIN; 2 * n],
+            },
             track: SnowTrack::new(frame.size, pp, snow_capacity),
-            occ_end: vec![i64::MIN; n],
-            refr_last: vec![i64::MIN; 2 * n],
-            next_window: 0,
-            next_pair: 0,
-            next_emit: 0,
+            cur: Cursor::default(),
             bg_buf: Events::new(),
             bg_base: 0,
             bg_last_t: None,
@@ -180,7 +173,15 @@ impl Compositor {
     ) -> Result<(), CompositeError> {
         if self.snow_done && self.bg_buf.is_empty() {
             self.check_background(bg)?;
-            self.merge_range(bg, 0..bg.len(), self.bg_base, out);
+            self.px.merge_range(
+                &self.track,
+                &mut self.cur,
+                bg,
+                0..bg.len(),
+                self.bg_base,
+                out,
+                &mut self.counts,
+            );
             self.bg_base += bg.len() as u64;
             if let Some(&t) = bg.t.last() {
                 self.bg_last_t = Some(t);
@@ -214,12 +215,20 @@ impl Compositor {
                 }
             }
         };
-        self.merge_range(&bg, 0..end, self.bg_base, out);
+        self.px.merge_range(
+            &self.track,
+            &mut self.cur,
+            &bg,
+            0..end,
+            self.bg_base,
+            out,
+            &mut self.counts,
+        );
         self.emit_decided_snow(bg.t.get(end).copied(), out);
         self.bg_buf = bg;
         self.bg_buf.retain_by_index(|i| i >= end);
         self.bg_base += end as u64;
-        let consumed = self.next_window.min(self.next_pair).min(self.next_emit);
+        let consumed = self.cur.window.min(self.cur.pair).min(self.cur.emit);
         self.track.evict_before(consumed);
         out.counts = self.counts;
     }
@@ -240,102 +249,8 @@ impl Compositor {
             None if self.bg_done => i64::MAX,
             None => self.bg_last_t.unwrap_or(i64::MIN),
         };
-        let base = self.track.base();
-        let mut ic = (self.next_emit - base) as usize;
-        let n = self.track.len();
-        while ic < n && (self.track.t[ic] < limit || limit == i64::MAX) {
-            self.emit_snow(ic, out);
-            ic += 1;
-        }
-        self.next_emit = base + ic as u64;
-    }
-
-    /// Refractory filter, contrast rule and polarity of the held snow event `i`.
-    #[inline(always)]
-    fn emit_snow(&mut self, i: usize, out: &mut Composited) {
-        let tr = &self.track;
-        let (x, y, t, p) = (tr.x[i], tr.y[i], tr.t[i], tr.p[i]);
-        let px = y as usize * self.width + x as usize;
-        if self.refractory > 0 {
-            let slot = &mut self.refr_last[2 * px + p as usize];
-            if *slot != i64::MIN && t.saturating_sub(*slot) < self.refractory {
-                self.counts.snow_refractory += 1;
-                self.counts.snow_dropped += 1;
-                return;
-            }
-            *slot = t;
-        }
-        let f = self.flags[px];
-        if f & KEEP != 0 {
-            let inv = (f & INVERT != 0) as u8;
-            out.push(x, y, t, p ^ inv, super::LABEL_SNOW);
-            self.counts.snow_kept += 1;
-        } else {
-            self.counts.snow_dropped += 1;
-        }
-    }
-
-    /// Merge the decided background events `bg[range]` (global index `index0 + i`) with the
-    /// snow events before each of them.
-    fn merge_range(
-        &mut self,
-        bg: &Events,
-        range: std::ops::Range<usize>,
-        index0: u64,
-        out: &mut Composited,
-    ) {
-        let base = self.track.base();
-        let n = self.track.len();
-        let mut ia = (self.next_window - base) as usize;
-        let mut ib = (self.next_pair - base) as usize;
-        let mut ic = (self.next_emit - base) as usize;
-        let (w, width) = (self.w, self.width);
-        let (mut kept, mut dropped, mut thinned) = (0u64, 0u64, 0u64);
-        let (bx, by, bt, bp) = (&bg.x[..], &bg.y[..], &bg.t[..], &bg.p[..]);
-        for i in range {
-            let tb = bt[i];
-            while ic < n && self.track.t[ic] < tb {
-                self.emit_snow(ic, out);
-                ic += 1;
-            }
-            let reach = tb.saturating_add(w);
-            while ia < n && self.track.t[ia] <= reach {
-                let px = self.track.y[ia] as usize * width + self.track.x[ia] as usize;
-                let e = self.track.t[ia].saturating_add(w);
-                let o = &mut self.occ_end[px];
-                *o = (*o).max(e);
-                ia += 1;
-            }
-            while ib < n && self.track.t[ib] <= tb {
-                let pe = self.track.pair_end[ib];
-                if pe != NO_PAIR {
-                    let px = self.track.y[ib] as usize * width + self.track.x[ib] as usize;
-                    let o = &mut self.occ_end[px];
-                    *o = (*o).max(pe);
-                }
-                ib += 1;
-            }
-            let px = by[i] as usize * width + bx[i] as usize;
-            if self.occ_end[px] >= tb {
-                dropped += 1;
-                continue;
-            }
-            if let Some(th) = &self.thin {
-                if th.uniform(index0 + i as u64) >= self.keep[px] {
-                    dropped += 1;
-                    thinned += 1;
-                    continue;
-                }
-            }
-            out.push(bx[i], by[i], tb, bp[i], super::LABEL_BACKGROUND);
-            kept += 1;
-        }
-        self.next_window = base + ia as u64;
-        self.next_pair = base + ib as u64;
-        self.next_emit = base + ic as u64;
-        self.counts.background_kept += kept;
-        self.counts.background_dropped += dropped;
-        self.counts.background_thinned += thinned;
+        self.px
+            .emit_snow_before(&self.track, &mut self.cur, limit, out, &mut self.counts);
     }
 }
 
