@@ -171,6 +171,7 @@ impl PixelState {
 
     /// Merge the decided background events `bg[range]` (global index `index0 + i`) with
     /// the snow events before each of them.
+    #[allow(clippy::too_many_arguments)]
     pub fn merge_range(
         &mut self,
         tr: &SnowTrack,
