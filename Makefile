@@ -12,7 +12,7 @@ export ORT_DYLIB_PATH ?= $(ORT_LIB)
 export SNOWKEY_PYTHON := $(abspath $(PY))
 DEMO_OUT ?= demo-out
 
-.PHONY: setup apt venv build demo test test-rust test-python lint bench fuzz clean
+.PHONY: setup apt venv build demo test test-rust test-python lint bench fuzz clean models
 
 setup: apt venv
 
@@ -42,16 +42,25 @@ lint: setup
 	cargo fmt --check
 	cargo clippy --all-targets -- -D warnings
 
-test-rust: setup
+# Test and bench models written by py/make_tiny_dpt.py (models/*.onnx are git-ignored).
+models: models/tiny_dpt.onnx
+
+models/tiny_dpt.onnx: py/make_tiny_dpt.py | venv
+	$(PY) py/make_tiny_dpt.py --out $@ --ref
+
+models/vit_dpt_like.onnx: py/make_tiny_dpt.py | venv
+	$(PY) py/make_tiny_dpt.py --kind vit --out $@
+
+test-rust: setup models
 	ORT_DYLIB_PATH="$(ORT_LIB)" cargo test
 
-test-python: setup
+test-python: setup models
 	cargo build
 	ORT_DYLIB_PATH="$(ORT_LIB)" SNOWKEY_BIN=$(abspath target/debug/snowkey) $(PY) -m pytest -q py/tests
 
 test: lint test-rust test-python
 
-bench: setup
+bench: setup models/vit_dpt_like.onnx
 	ORT_DYLIB_PATH="$(ORT_LIB)" cargo bench
 
 clean:

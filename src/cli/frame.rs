@@ -74,7 +74,7 @@ pub struct FrameArgs {
     /// Scattering coefficient beta >= 0.
     #[arg(long)]
     pub beta: f64,
-    /// Placed snow events in the target frame (DSEC or EVSnow .h5).
+    /// Placed snow events in the target frame (any event format snowkey reads).
     #[arg(long, requires = "exposure")]
     pub snow: Option<PathBuf>,
     /// Exposure T0:T1 in absolute µs.
@@ -207,15 +207,10 @@ fn load_depth(a: &FrameArgs, img: &Rgb) -> Result<(DepthMap, serde_json::Value)>
     Ok((map, info))
 }
 
-/// Snow events from a DSEC-layout or EVSnow-layout `.h5` file.
+/// Snow events from any event file the toolkit reads (format detected from content).
 fn read_snow(path: &Path) -> Result<Events> {
-    match snowkey::io::dsec::DsecEventFile::open(path) {
-        Ok(f) => Ok(f.read_range(0, f.len())?),
-        Err(dsec_err) => match snowkey::io::evsnow_h5::EvsnowH5Reader::open(path) {
-            Ok(f) => Ok(f.read_all()?.0),
-            Err(_) => Err(dsec_err.into()),
-        },
-    }
+    let (events, _) = snowkey::io::read_all(path, &snowkey::io::OpenOptions::default())?;
+    Ok(events)
 }
 
 fn load_matte(a: &FrameArgs, size: (usize, usize)) -> Result<Option<(Matte, serde_json::Value)>> {
