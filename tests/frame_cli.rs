@@ -1,4 +1,5 @@
 //! `snowkey frame` end to end: outputs equal the library formulas, the matte equals the
+#![allow(clippy::needless_range_loop)]
 //! compositor's coverage, and bad input fails with the file named and nothing written.
 
 use assert_cmd::Command;
@@ -127,7 +128,7 @@ fn outputs_equal_the_library_formulas() {
         .map(|&c| ((2 * c as u64 * 65535 + 30000) / 60000) as u16)
         .collect();
     assert_eq!(grey16(&out.join("matte.png")), enc);
-    assert!(cov.iter().any(|&c| c > 0) && cov.iter().any(|&c| c == 0));
+    assert!(cov.iter().any(|&c| c > 0) && cov.contains(&0));
     let (_, _, mask) = images::read_grey_u16(&out.join("mask.png")).unwrap();
     for (m, c) in mask.iter().zip(&cov) {
         assert_eq!(*m, if *c > 0 { 65535 } else { 0 });
