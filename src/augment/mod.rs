@@ -1,1 +1,254 @@
-//! `augment`: see docs/architecture.md for what this module owns.
+//! Snow augmentation and placement (spec/compositing.md §3): speed and stagger (time map),
+//! horizontal flip, density layers, and placement homographies into the target frame.
+//!
+//! The augmentation is drawn once per output sequence ([`SnowAugment::draw`], from a seeded
+//! generator passed in) and recorded in the sample metadata (it is `serde`). Applying it is
+//! a pure per-event map per layer ([`apply_layer`], works on batches of any size) followed
+//! by a time-ordered merge of the layers ([`apply`] in memory, [`LayerMerge`] streaming).
+
+mod layers;
+pub mod placement;
+
+pub use layers::LayerMerge;
+pub use placement::{base_placement, jitter_matrix, place, placement, Similarity};
+
+use crate::events::{Events, SensorSize};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Bad augmentation bounds or parameters (names the recipe key).
+#[derive(Debug, Error, PartialEq)]
+#[error("augment.{key} = {value}: {reason}")]
+pub struct AugmentError {
+    pub key: &'static str,
+    pub value: String,
+    pub reason: &'static str,
+}
+
+/// One density layer: its offset into the recording and its placement jitter.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LayerAugment {
+    /// `o_i`, µs into the recording (in the recording's own clock).
+    pub offset_us: i64,
+    pub jitter: Similarity,
+}
+
+/// The drawn augmentation of one sequence.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SnowAugment {
+    /// `s > 0`; `s > 1` is faster snow.
+    pub speed: f64,
+    /// Horizontal flip `x' = W_src - 1 - x`, before placement.
+    pub flip: bool,
+    /// `k >= 1` layers.
+    pub layers: Vec<LayerAugment>,
+}
+
+impl SnowAugment {
+    /// No augmentation: speed 1, no flip, one layer at offset 0 with identity jitter.
+    pub fn identity() -> Self {
+        Self {
+            speed: 1.0,
+            flip: false,
+            layers: vec![LayerAugment {
+                offset_us: 0,
+                jitter: Similarity::default(),
+            }],
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), AugmentError> {
+        if !(self.speed > 0.0 && self.speed.is_finite()) {
+            return Err(AugmentError {
+                key: "speed",
+                value: self.speed.to_string(),
+                reason: "must be a finite number > 0",
+            });
+        }
+        if self.layers.is_empty() {
+            return Err(AugmentError {
+                key: "density",
+                value: "0".into(),
+                reason: "needs at least one layer",
+            });
+        }
+        for l in &self.layers {
+            let j = l.jitter;
+            let finite = [j.rotation_rad, j.scale, j.tx, j.ty]
+                .iter()
+                .all(|v| v.is_finite());
+            if !finite || j.scale <= 0.0 {
+                return Err(AugmentError {
+                    key: "scale",
+                    value: j.scale.to_string(),
+                    reason: "jitter must be finite with scale > 0",
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Draw from `bounds`, in this order: speed, flip, density, then per layer offset,
+    /// rotation, scale, tx, ty. Zero-width bounds draw their value without consuming
+    /// randomness differently (every draw is always made, so streams stay aligned).
+    pub fn draw(bounds: &AugmentBounds, rng: &mut ChaCha8Rng) -> Result<Self, AugmentError> {
+        bounds.validate()?;
+        let uni = |rng: &mut ChaCha8Rng, (a, b): (f64, f64)| a + (b - a) * rng.random::<f64>();
+        let speed = uni(rng, bounds.speed);
+        let flip = rng.random::<f64>() < bounds.flip_probability;
+        let (d0, d1) = bounds.density;
+        let k = d0 + (rng.random::<u64>() % (d1 - d0 + 1) as u64) as u32;
+        let mut layers = Vec::with_capacity(k as usize);
+        for _ in 0..k {
+            let (o0, o1) = bounds.offset_us;
+            let offset_us = o0 + (rng.random::<u64>() % ((o1 - o0) as u64 + 1)) as i64;
+            let r = bounds.rotation_deg.to_radians();
+            let t = bounds.translate_px;
+            let jitter = Similarity {
+                rotation_rad: uni(rng, (-r, r)),
+                scale: uni(rng, bounds.scale),
+                tx: uni(rng, (-t, t)),
+                ty: uni(rng, (-t, t)),
+            };
+            layers.push(LayerAugment { offset_us, jitter });
+        }
+        let a = SnowAugment {
+            speed,
+            flip,
+            layers,
+        };
+        a.validate()?;
+        Ok(a)
+    }
+}
+
+/// Recipe bounds the augmentation is drawn within (uniform in each range).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AugmentBounds {
+    pub speed: (f64, f64),
+    pub flip_probability: f64,
+    pub density: (u32, u32),
+    /// Layer offsets into the recording, µs.
+    pub offset_us: (i64, i64),
+    /// Rotation jitter in `[-r, r]` degrees.
+    pub rotation_deg: f64,
+    pub scale: (f64, f64),
+    /// Translation jitter in `[-t, t]` pixels, each axis.
+    pub translate_px: f64,
+}
+
+impl Default for AugmentBounds {
+    fn default() -> Self {
+        Self {
+            speed: (1.0, 1.0),
+            flip_probability: 0.0,
+            density: (1, 1),
+            offset_us: (0, 0),
+            rotation_deg: 0.0,
+            scale: (1.0, 1.0),
+            translate_px: 0.0,
+        }
+    }
+}
+
+impl AugmentBounds {
+    pub fn validate(&self) -> Result<(), AugmentError> {
+        let e = |key, value: String, reason| Err(AugmentError { key, value, reason });
+        let (s0, s1) = self.speed;
+        if !(s0 > 0.0 && s0 <= s1 && s1.is_finite()) {
+            return e("speed", format!("[{s0}, {s1}]"), "needs 0 < min <= max");
+        }
+        if !(0.0..=1.0).contains(&self.flip_probability) {
+            return e(
+                "flip",
+                self.flip_probability.to_string(),
+                "probability must be in [0, 1]",
+            );
+        }
+        let (d0, d1) = self.density;
+        if d0 < 1 || d0 > d1 {
+            return e("density", format!("[{d0}, {d1}]"), "needs 1 <= min <= max");
+        }
+        let (o0, o1) = self.offset_us;
+        if o0 > o1 {
+            return e("offset_us", format!("[{o0}, {o1}]"), "needs min <= max");
+        }
+        let (c0, c1) = self.scale;
+        if !(c0 > 0.0 && c0 <= c1 && c1.is_finite()) {
+            return e("scale", format!("[{c0}, {c1}]"), "needs 0 < min <= max");
+        }
+        if !(self.rotation_deg.is_finite() && self.translate_px.is_finite()) {
+            return e("rotation_deg", self.rotation_deg.to_string(), "must be finite");
+        }
+        Ok(())
+    }
+}
+
+/// The time map before rounding: `(t - o) / s` (add `T_seq` after rounding).
+#[inline]
+pub fn time_scale(t: i64, offset_us: i64, speed: f64) -> f64 {
+    (t - offset_us) as f64 / speed
+}
+
+/// `t' = T_seq + round_half_up((t - o) / s)`, rounding `floor(v + 0.5)` in f64.
+#[inline]
+pub fn time_map(t: i64, offset_us: i64, speed: f64, t_seq: i64) -> i64 {
+    t_seq + (time_scale(t, offset_us, speed) + 0.5).floor() as i64
+}
+
+/// Horizontal flip `x' = W_src - 1 - x` (for `x < W_src`).
+#[inline]
+pub fn flip_x(x: u16, src_width: u16) -> u16 {
+    src_width - 1 - x
+}
+
+/// Map one batch of source events through layer `layer` of `aug` (time map, flip,
+/// placement); events that leave the target are dropped. Works on batches of any size.
+pub fn apply_layer(
+    ev: &Events,
+    src: SensorSize,
+    target: SensorSize,
+    aug: &SnowAugment,
+    layer: usize,
+    t_seq: i64,
+) -> Events {
+    let Some(l) = aug.layers.get(layer) else {
+        return Events::new();
+    };
+    let h = placement(src, target, &l.jitter);
+    let mut out = Events::with_capacity(ev.len());
+    for i in 0..ev.len() {
+        if ev.x[i] >= src.width || ev.y[i] >= src.height {
+            continue;
+        }
+        let x = if aug.flip {
+            flip_x(ev.x[i], src.width)
+        } else {
+            ev.x[i]
+        };
+        if let Some((u, v)) = place(&h, x as f64, ev.y[i] as f64, target) {
+            let t = time_map(ev.t[i], l.offset_us, aug.speed, t_seq);
+            out.push(u, v, t, ev.p[i]);
+        }
+    }
+    out
+}
+
+/// All layers of `aug` applied to one source stream and merged in time order, ties by
+/// (time, layer index, index in the source stream).
+pub fn apply(
+    ev: &Events,
+    src: SensorSize,
+    target: SensorSize,
+    aug: &SnowAugment,
+    t_seq: i64,
+) -> Events {
+    let layers: Vec<Events> = (0..aug.layers.len())
+        .map(|i| apply_layer(ev, src, target, aug, i, t_seq))
+        .collect();
+    let refs: Vec<&Events> = layers.iter().collect();
+    crate::events::kmerge(&refs)
+}

@@ -1,0 +1,87 @@
+//! Placement homographies (spec/compositing.md §3.4): `H_i = S_i · B`, from source pixel
+//! coordinates (pixel centres at integers) to target pixel coordinates.
+
+use crate::events::SensorSize;
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// A similarity about the target centre: rotate by `rotation_rad`, scale by `scale`, then
+/// translate by `(tx, ty)` pixels. The default is the identity.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Similarity {
+    pub rotation_rad: f64,
+    pub scale: f64,
+    pub tx: f64,
+    pub ty: f64,
+}
+
+impl Default for Similarity {
+    fn default() -> Self {
+        Self {
+            rotation_rad: 0.0,
+            scale: 1.0,
+            tx: 0.0,
+            ty: 0.0,
+        }
+    }
+}
+
+fn centre(s: SensorSize) -> (f64, f64) {
+    ((s.width as f64 - 1.0) / 2.0, (s.height as f64 - 1.0) / 2.0)
+}
+
+/// `B`: uniform scale `k = max(W_t / W_s, H_t / H_s)` about the two centres (fill the
+/// target, crop the rest): `u = k (x - (W_s - 1)/2) + (W_t - 1)/2`, likewise `v`.
+pub fn base_placement(src: SensorSize, target: SensorSize) -> Matrix3<f64> {
+    let k = (target.width as f64 / src.width as f64).max(target.height as f64 / src.height as f64);
+    let (cxs, cys) = centre(src);
+    let (cxt, cyt) = centre(target);
+    Matrix3::new(k, 0.0, cxt - k * cxs, 0.0, k, cyt - k * cys, 0.0, 0.0, 1.0)
+}
+
+/// `S`: the similarity about the target centre `c`: `p' = c + t + s R (p - c)`.
+pub fn jitter_matrix(j: &Similarity, target: SensorSize) -> Matrix3<f64> {
+    let (cx, cy) = centre(target);
+    let (sn, cs) = j.rotation_rad.sin_cos();
+    let (a, b) = (j.scale * cs, j.scale * sn);
+    // [a -b; b a] (p - c) + c + t
+    Matrix3::new(
+        a,
+        -b,
+        cx + j.tx - a * cx + b * cy,
+        b,
+        a,
+        cy + j.ty - b * cx - a * cy,
+        0.0,
+        0.0,
+        1.0,
+    )
+}
+
+/// `H = S · B`.
+pub fn placement(src: SensorSize, target: SensorSize, j: &Similarity) -> Matrix3<f64> {
+    jitter_matrix(j, target) * base_placement(src, target)
+}
+
+/// Map a source pixel through `h`: `(floor(u + 0.5), floor(v + 0.5))` with `u, v` after
+/// dividing by `w`; `None` when `w <= 0` or the pixel falls outside the target.
+#[inline]
+pub fn place(h: &Matrix3<f64>, x: f64, y: f64, target: SensorSize) -> Option<(u16, u16)> {
+    let q = h * Vector3::new(x, y, 1.0);
+    if q.z <= 0.0 || !q.z.is_finite() {
+        return None;
+    }
+    let u = (q.x / q.z + 0.5).floor();
+    let v = (q.y / q.z + 0.5).floor();
+    if u >= 0.0 && v >= 0.0 && u < target.width as f64 && v < target.height as f64 {
+        Some((u as u16, v as u16))
+    } else {
+        None
+    }
+}
+
+/// Map a point through `h` without rounding (`None` when `w <= 0`).
+pub fn project(h: &Matrix3<f64>, x: f64, y: f64) -> Option<(f64, f64)> {
+    let q = h * Vector3::new(x, y, 1.0);
+    (q.z > 0.0).then(|| (q.x / q.z, q.y / q.z))
+}
