@@ -181,7 +181,11 @@ impl AugmentBounds {
             return e("scale", format!("[{c0}, {c1}]"), "needs 0 < min <= max");
         }
         if !(self.rotation_deg.is_finite() && self.translate_px.is_finite()) {
-            return e("rotation_deg", self.rotation_deg.to_string(), "must be finite");
+            return e(
+                "rotation_deg",
+                self.rotation_deg.to_string(),
+                "must be finite",
+            );
         }
         Ok(())
     }

@@ -247,8 +247,7 @@ pub fn contact_sheet(
     for i in picks {
         let sheet = sample_sheet(&samples[i])?;
         let h = (sheet.height() as u64 * width as u64 / sheet.width().max(1) as u64).max(1) as u32;
-        let r =
-            image::imageops::resize(&sheet, width, h, image::imageops::FilterType::Triangle);
+        let r = image::imageops::resize(&sheet, width, h, image::imageops::FilterType::Triangle);
         let mut cap = RgbImage::new(width, 24);
         label(&mut cap, 6, 3, &samples[i].id(), 16)?;
         let mut row = RgbImage::new(width, h + 24);
