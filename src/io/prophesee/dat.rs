@@ -3,6 +3,7 @@
 //! `y` bits 14–27, `p` bits 28–31. Also a writer.
 
 use super::raw::WordDecoder;
+use super::spare::{with_spare, Spare};
 use crate::events::{Events, SensorSize};
 use crate::io::DecodeReport;
 
@@ -31,7 +32,13 @@ impl DatDecoder {
 
     /// Decode whole 8-byte records of `bytes`.
     pub fn decode(&mut self, bytes: &[u8], out: &mut Events) {
-        super::raw::reserve(out, bytes.len() / 8);
+        for chunk in bytes.chunks(8 * 8192) {
+            with_spare(out, chunk.len() / 8, |s| self.decode_chunk(chunk, s));
+        }
+    }
+
+    #[inline(always)]
+    fn decode_chunk(&mut self, bytes: &[u8], out: &mut Spare<'_>) {
         for c in bytes.chunks_exact(8) {
             let traw = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
             let w = u32::from_le_bytes([c[4], c[5], c[6], c[7]]);
@@ -54,7 +61,7 @@ impl DatDecoder {
                 self.report.dropped_outside += 1;
                 continue;
             }
-            out.push(x as u16, y as u16, t, p as u8);
+            out.put(x as u16, y as u16, t, p as u8);
         }
     }
 }

@@ -2,6 +2,7 @@
 //! and a small encoder (used by tests, benchmarks and `snowkey convert --to evt2`).
 
 use super::raw::WordDecoder;
+use super::spare::{with_spare, Spare};
 use crate::events::{Events, SensorSize};
 use crate::io::DecodeReport;
 
@@ -39,7 +40,13 @@ impl Evt2Decoder {
     /// caller carries them to the next block), appending events to `out`.
     pub fn decode(&mut self, bytes: &[u8], out: &mut Events) {
         let bytes = &bytes[..bytes.len() & !3];
-        super::raw::reserve(out, bytes.len() / 4);
+        for chunk in bytes.chunks(4 * 8192) {
+            with_spare(out, chunk.len() / 4, |s| self.decode_chunk(chunk, s));
+        }
+    }
+
+    #[inline(always)]
+    fn decode_chunk(&mut self, bytes: &[u8], out: &mut Spare<'_>) {
         for c in bytes.chunks_exact(4) {
             let w = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
             match w >> 28 {
@@ -52,10 +59,7 @@ impl Evt2Decoder {
                     let y = w & 0x7FF;
                     let t = self.time_base | ((w >> 22) & 0x3F) as i64;
                     if x < self.width && y < self.height {
-                        out.x.push(x as u16);
-                        out.y.push(y as u16);
-                        out.t.push(t);
-                        out.p.push((w >> 28) as u8);
+                        out.put(x as u16, y as u16, t, (w >> 28) as u8);
                     } else {
                         self.report.dropped_outside += 1;
                     }

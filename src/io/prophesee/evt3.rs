@@ -3,6 +3,7 @@
 //! State carries across calls, so a stream can be fed in blocks of any even length.
 
 use super::raw::WordDecoder;
+use super::spare::{with_spare, Spare};
 use crate::events::{Events, SensorSize};
 use crate::io::DecodeReport;
 
@@ -28,13 +29,8 @@ pub struct Evt3Decoder {
     report: DecodeReport,
 }
 
-#[inline(always)]
-fn push(out: &mut Events, x: u16, y: u16, t: i64, p: u8) {
-    out.x.push(x);
-    out.y.push(y);
-    out.t.push(t);
-    out.p.push(p);
-}
+/// Words decoded per chunk of output room (at most 12 events per word).
+const CHUNK_WORDS: usize = 4096;
 
 impl Evt3Decoder {
     pub fn new(size: SensorSize) -> Self {
@@ -76,7 +72,13 @@ impl Evt3Decoder {
                 }
             }
         }
-        super::raw::reserve(out, bytes.len() / 2);
+        for chunk in bytes.chunks(2 * CHUNK_WORDS) {
+            with_spare(out, 12 * (chunk.len() / 2), |s| self.decode_chunk(chunk, s));
+        }
+    }
+
+    #[inline(always)]
+    fn decode_chunk(&mut self, bytes: &[u8], out: &mut Spare<'_>) {
         for c in bytes.chunks_exact(2) {
             let w = u16::from_le_bytes([c[0], c[1]]);
             match w >> 12 {
@@ -89,7 +91,7 @@ impl Evt3Decoder {
                     let x = w & 0x7FF;
                     let p = ((w >> 11) & 1) as u8;
                     if self.y_inside && (x as u32) < self.width {
-                        push(out, x, self.y, self.t, p);
+                        out.put(x, self.y, self.t, p);
                     } else {
                         self.report.dropped_outside += 1;
                     }
@@ -109,21 +111,21 @@ impl Evt3Decoder {
     }
 
     #[inline(always)]
-    fn vector(&mut self, mut mask: u32, n: u32, out: &mut Events) {
+    fn vector(&mut self, mut mask: u32, n: u32, out: &mut Spare<'_>) {
         let base = self.base_x;
         self.base_x += n;
         if self.y_inside && base + n <= self.width {
             let (y, t, p) = (self.y, self.t, self.pol);
             while mask != 0 {
                 let i = mask.trailing_zeros();
-                push(out, (base + i) as u16, y, t, p);
+                out.put((base + i) as u16, y, t, p);
                 mask &= mask - 1;
             }
         } else {
             while mask != 0 {
                 let x = base + mask.trailing_zeros();
                 if self.y_inside && x < self.width {
-                    push(out, x as u16, self.y, self.t, self.pol);
+                    out.put(x as u16, self.y, self.t, self.pol);
                 } else {
                     self.report.dropped_outside += 1;
                 }

@@ -8,6 +8,7 @@ pub mod evt3_write;
 pub mod header;
 pub mod raw;
 mod sinks;
+mod spare;
 pub mod synth;
 
 pub use dat::DatDecoder;
