@@ -37,9 +37,8 @@ fn bench_snow(c: &mut Criterion) {
 
 /// Full-frame steps of a 640 x 480 camera watching a moving gradient (the driving-scene
 /// generator's use). Throughput in pixels.
-fn bench_camera(c: &mut Criterion) {
-    let size = SensorSize::new(640, 480);
-    let frames: Vec<Vec<f32>> = (0..20)
+fn gradient_frames(size: SensorSize) -> Vec<Vec<f32>> {
+    (0..20)
         .map(|k| {
             (0..size.pixels())
                 .map(|i| {
@@ -48,7 +47,23 @@ fn bench_camera(c: &mut Criterion) {
                 })
                 .collect()
         })
-        .collect();
+        .collect()
+}
+
+/// Feed all frames to a fresh camera; returns the number of events.
+fn run_camera(size: SensorSize, frames: &[Vec<f32>]) -> usize {
+    let mut cam = EventCamera::new(size, CameraParams::default(), 1).expect("camera");
+    let mut out = Events::new();
+    for (k, f) in frames.iter().enumerate() {
+        cam.step(Micros(k as i64 * 1000), f, &mut out)
+            .expect("step");
+    }
+    out.len()
+}
+
+fn bench_camera(c: &mut Criterion) {
+    let size = SensorSize::new(640, 480);
+    let frames = gradient_frames(size);
     let mut g = c.benchmark_group("event_camera");
     g.throughput(Throughput::Elements(
         (size.pixels() * (frames.len() - 1)) as u64,
@@ -100,6 +115,22 @@ fn cpu_throughput(_c: &mut Criterion) {
             n as f64 / w0.elapsed().as_secs_f64() / 1e6
         );
     }
+    let size = SensorSize::new(640, 480);
+    let frames = gradient_frames(size);
+    let Some(c0) = thread_cpu_s() else { return };
+    let (mut runs, mut events) = (0u64, 0usize);
+    while thread_cpu_s().unwrap_or(f64::MAX) - c0 < 3.0 {
+        events = run_camera(size, &frames);
+        runs += 1;
+    }
+    let cpu = thread_cpu_s().unwrap_or(c0) - c0;
+    let px = (size.pixels() * (frames.len() - 1)) as f64 * runs as f64;
+    println!(
+        "event_camera 640x480 full frames: {:.1} ns per pixel per frame, {:.2} M events per \
+         CPU second ({events} events per run, camera set-up included)",
+        cpu / px * 1e9,
+        events as f64 * runs as f64 / cpu / 1e6
+    );
 }
 
 criterion_group! {

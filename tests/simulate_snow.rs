@@ -188,3 +188,30 @@ fn invalid_parameters_name_their_flag() {
     let e = simulate_snow_to_events(&p).unwrap();
     assert!(e.len() < 2_000, "{}", e.len());
 }
+
+#[test]
+fn the_snowfall_is_steady_over_the_recording() {
+    // Flakes start spread over the view and are replaced as they leave; the event rate of
+    // the first and the last quarter of a recording agree.
+    let p = SnowParams {
+        size: SensorSize::new(240, 160),
+        duration: Micros(2_000_000),
+        density: 60.0,
+        seed: 8,
+        ..SnowParams::default()
+    };
+    let mut per_100ms = vec![0u64; 20];
+    let summary = simulate_snow(&p, &mut |b| {
+        for &t in &b.t {
+            per_100ms[((t - 1) / 100_000) as usize] += 1;
+        }
+        Ok(())
+    })
+    .unwrap();
+    assert!(summary.flakes_entered > 60, "{}", summary.flakes_entered);
+    let first: u64 = per_100ms[..5].iter().sum();
+    let last: u64 = per_100ms[15..].iter().sum();
+    eprintln!("{per_100ms:?}");
+    let ratio = last as f64 / first as f64;
+    assert!((0.8..1.25).contains(&ratio), "last/first quarter {ratio}");
+}

@@ -5,7 +5,7 @@
 use anyhow::{bail, Context};
 use clap::{Args as ClapArgs, Subcommand};
 use snowkey::io::dsec::{DsecWriteOptions, DsecWriter};
-use snowkey::io::EventSink;
+use snowkey::io::{create_sink, EventSink, Format};
 use snowkey::simulate::{simulate_snow, CameraParams, SimError, SnowParams, SnowSummary};
 use snowkey::{Events, Micros, SensorSize};
 use std::io::IsTerminal;
@@ -82,12 +82,12 @@ impl CameraArgs {
 #[derive(Debug, clap::Args)]
 #[command(allow_negative_numbers = true)]
 pub struct SnowArgs {
-    /// Output file: `.raw` (EVT 3.0) or `.h5` (DSEC layout).
+    /// Output file: `.raw` (EVT 3.0) or `.h5` (DSEC layout); `.dat`, `.csv`, `.npy`, `.npz` too.
     #[arg(long)]
     pub out: PathBuf,
-    /// Output format, instead of the extension: evt3 or h5.
+    /// Output format instead of the extension: evt3, dsec-h5 (or evt2, dat, csv, npy, npz).
     #[arg(long)]
-    pub format: Option<String>,
+    pub format: Option<Format>,
     #[arg(long, default_value_t = 1280)]
     pub width: u16,
     #[arg(long, default_value_t = 720)]
@@ -207,43 +207,37 @@ fn run_scene(_args: SceneArgs) -> anyhow::Result<()> {
     bail!("`snowkey simulate scene` is not available in this build yet (the scene generator has not landed)")
 }
 
-/// Output formats of `simulate snow`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum OutFormat {
-    Evt3,
-    DsecH5,
-}
-
-fn out_format(path: &Path, forced: Option<&str>) -> anyhow::Result<OutFormat> {
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(|e| e.to_ascii_lowercase());
-    let name = forced.map(|f| f.to_ascii_lowercase()).or(ext);
-    match name.as_deref() {
-        Some("raw") | Some("evt3") => Ok(OutFormat::Evt3),
-        Some("h5") | Some("hdf5") | Some("dsec-h5") => Ok(OutFormat::DsecH5),
-        _ => bail!(
-            "{}: unknown output format (use a .raw or .h5 file, or --format evt3|h5)",
+/// Output format: `--format`, else the extension (`.raw` EVT 3.0, `.h5` DSEC, and the
+/// other formats `snowkey convert` writes).
+fn out_format(path: &Path, forced: Option<Format>) -> anyhow::Result<Format> {
+    let Some(f) = forced.or_else(|| Format::from_extension(path)) else {
+        bail!(
+            "{}: cannot tell the output format from the extension (use .raw or .h5, or \
+             --format evt3|evt2|dat|csv|npy|npz|dsec-h5)",
             path.display()
-        ),
+        )
+    };
+    if matches!(f, Format::EvsnowH5 | Format::MetavisionH5) {
+        bail!(
+            "{}: --format {f} is not an output format of simulate snow (use evt3 or dsec-h5)",
+            path.display()
+        );
     }
+    Ok(f)
 }
 
-fn open_sink(path: &Path, format: OutFormat, p: &SnowParams) -> anyhow::Result<Box<dyn EventSink>> {
-    match format {
-        OutFormat::DsecH5 => {
+fn open_sink(path: &Path, format: Format, p: &SnowParams) -> anyhow::Result<Box<dyn EventSink>> {
+    Ok(match format {
+        // DSEC layout with `t_offset` = the recording's start, so times stay absolute.
+        Format::DsecH5 => {
             let opts = DsecWriteOptions {
                 t_offset: Some(p.start.0),
                 ..DsecWriteOptions::default()
             };
-            Ok(Box::new(DsecWriter::create(path, opts)?))
+            Box::new(DsecWriter::create(path, opts)?)
         }
-        OutFormat::Evt3 => bail!(
-            "{}: the EVT 3.0 writer is not in this build yet; write .h5 instead",
-            path.display()
-        ),
-    }
+        f => create_sink(path, Some(f), p.size)?,
+    })
 }
 
 /// Progress lines: an indicatif bar on a terminal, plain lines every 10 % otherwise.
@@ -300,7 +294,7 @@ impl Progress {
 fn run_snow(args: SnowArgs) -> anyhow::Result<()> {
     let params = args.params();
     params.validate()?;
-    let format = out_format(&args.out, args.format.as_deref())?;
+    let format = out_format(&args.out, args.format)?;
     let mut sink = open_sink(&args.out, format, &params)?;
     let mut progress = Progress::new(&params);
     let clock = Instant::now();
@@ -363,9 +357,10 @@ mod tests {
         assert_eq!(parse_range("3"), Ok((3.0, 3.0)));
         assert!(parse_range("a:2").is_err());
         let f = |p: &str, forced| out_format(Path::new(p), forced).ok();
-        assert_eq!(f("a.RAW", None), Some(OutFormat::Evt3));
-        assert_eq!(f("a.h5", None), Some(OutFormat::DsecH5));
-        assert_eq!(f("a.bin", Some("evt3")), Some(OutFormat::Evt3));
+        assert_eq!(f("a.RAW", None), Some(Format::Evt3));
+        assert_eq!(f("a.h5", None), Some(Format::DsecH5));
+        assert_eq!(f("a.bin", Some(Format::Evt3)), Some(Format::Evt3));
         assert_eq!(f("a.bin", None), None);
+        assert_eq!(f("a.h5", Some(Format::EvsnowH5)), None);
     }
 }

@@ -284,7 +284,7 @@ impl<'a> Sim<'a> {
         let n = p.density.round() as usize;
         let flakes = (0..n)
             .map(|_| {
-                let mut f = flakes::draw_flake(&mut rng, p);
+                let mut f = flakes::draw_flake(&mut rng, p, false);
                 flakes::place_anywhere(&mut rng, &mut f, p);
                 f
             })
@@ -317,7 +317,7 @@ impl<'a> Sim<'a> {
                 f.x += vx * dt;
                 f.y += vy * dt;
                 if flakes::has_left(f, self.p) {
-                    *f = flakes::draw_flake(&mut self.rng, self.p);
+                    *f = flakes::draw_flake(&mut self.rng, self.p, true);
                     flakes::place_entering(&mut self.rng, f, self.p, wind);
                     self.entered += 1;
                 }

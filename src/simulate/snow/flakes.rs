@@ -84,8 +84,12 @@ pub fn extent(f: &Flake, p: &SnowParams) -> f64 {
     3.0 * super::render::sigma(f, p) + p.flutter / f.depth + 1.0
 }
 
-/// A new flake with random attributes, placed at `(0, 0)`.
-pub fn draw_flake(rng: &mut ChaCha8Rng, p: &SnowParams) -> Flake {
+/// A new flake with random attributes, placed at `(0, 0)`. Flakes in view have depths
+/// uniform in `depth` and speed factors uniform in `1 ± speed_jitter`. A flake that enters
+/// (`entering`) is drawn in proportion to its speed (log-uniform depth, speed factor
+/// weighted by itself), since faster flakes cross the view sooner: so the mixture in view
+/// stays the same over the whole recording.
+pub fn draw_flake(rng: &mut ChaCha8Rng, p: &SnowParams, entering: bool) -> Flake {
     let (r0, r1) = p.flake_size;
     // Log-uniform radius: many small flakes, few large ones.
     let radius = if r1 > r0 {
@@ -94,22 +98,27 @@ pub fn draw_flake(rng: &mut ChaCha8Rng, p: &SnowParams) -> Flake {
         r0
     };
     let (d0, d1) = p.depth;
-    let depth = if d1 > d0 {
-        rng.random_range(d0..d1)
+    let depth = match (d1 > d0, entering) {
+        (false, _) => d0,
+        (true, false) => rng.random_range(d0..d1),
+        (true, true) => (d0.ln() + rng.random::<f64>() * (d1.ln() - d0.ln())).exp(),
+    };
+    let j = p.speed_jitter;
+    let speed_factor = if j > 0.0 {
+        loop {
+            let f = rng.random_range(1.0 - j..1.0 + j);
+            if !entering || rng.random::<f64>() * (1.0 + j) < f {
+                break f;
+            }
+        }
     } else {
-        d0
+        1.0
     };
     let (b0, b1) = p.brightness;
     let brightness = if b1 > b0 {
         rng.random_range(b0..b1)
     } else {
         b0
-    };
-    let j = p.speed_jitter;
-    let speed_factor = if j > 0.0 {
-        rng.random_range(1.0 - j..1.0 + j)
-    } else {
-        1.0
     };
     Flake {
         x: 0.0,
