@@ -1,8 +1,169 @@
-use criterion::{criterion_group, criterion_main, Criterion};
+//! The frame side for one 640 x 480 frame on one core (warp from 1440 x 1080, haze,
+//! brightness, matte, blend, PNG encode), its parts, and depth inference per preset size
+//! with a model of DPT-like cost (py/make_tiny_dpt.py --kind vit; generated on first use
+//! into models/vit_dpt_like.onnx). Set SNOWKEY_BENCH_DEPTH=0 to skip the inference group.
 
-fn placeholder(c: &mut Criterion) {
-    c.bench_function("placeholder", |b| b.iter(|| std::hint::black_box(1 + 1)));
+use criterion::{criterion_group, criterion_main, Criterion};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use snowkey::calib::{self, CamToCam};
+use snowkey::composite::presence::PresenceParams;
+use snowkey::depth::{OnnxDepth, OnnxOptions, Preset};
+use snowkey::events::{Events, Micros, SensorSize};
+use snowkey::io::images::{self, Rgb};
+use snowkey::render::{self, Blend, FrameParams, SnowLight};
+use std::hint::black_box;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+fn frame_1440() -> Rgb {
+    let (w, h) = (1440, 1080);
+    let mut img = Rgb::filled(w, h, [0.0; 3]);
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            img.planes[0][i] = ((x / 37 + y / 23) % 7) as f64 / 6.0;
+            img.planes[1][i] = (x as f64 / w as f64 * 0.8 + 0.1) * (y % 50 > 3) as u8 as f64;
+            img.planes[2][i] = 0.5 + 0.5 * ((x as f64 * 0.01).sin() * (y as f64 * 0.013).cos());
+        }
+    }
+    img
 }
 
-criterion_group!(benches, placeholder);
+/// About 1.3 M snow events over 100 ms, as the snowfall simulator gives at 640 x 480.
+fn snow() -> Events {
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let mut e = Events::with_capacity(1_300_000);
+    let mut t = 0i64;
+    for _ in 0..1_300_000 {
+        t += rng.random_range(0..2) as i64 * (rng.random_range(0..10) == 0) as i64;
+        let x = rng.random_range(0..640u16);
+        let y = rng.random_range(0..480u16);
+        e.push(x, y, t, rng.random_range(0..2));
+    }
+    e
+}
+
+fn calibration() -> CamToCam {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/fixtures/dsec/zurich_synth_00_a/calibration/cam_to_cam.yaml");
+    CamToCam::from_file(&p).expect("fixture calibration")
+}
+
+fn frame_side(c: &mut Criterion) {
+    let cam = calibration();
+    let h = calib::event_view_homography(&cam).unwrap();
+    let big = frame_1440();
+    let d: Vec<f32> = (0..640 * 480).map(|i| (i % 640) as f32 / 639.0).collect();
+    let snow = snow();
+    let size = SensorSize::new(640, 480);
+    let (t0, t1) = (Micros(20_000), Micros(60_000));
+    let params = FrameParams {
+        a: 0.8,
+        beta: 1.2,
+        light: SnowLight::default(),
+        alpha: 0.9,
+        blend: Blend::Over,
+    };
+    let mut g = c.benchmark_group("frame_side_640x480");
+    g.sample_size(20).measurement_time(Duration::from_secs(5));
+    g.bench_function("whole frame side", |b| {
+        b.iter(|| {
+            let j = calib::warp_to_event_view(&big, &h, (640, 480));
+            let m = render::coverage_matte(&snow, size, t0, t1, PresenceParams::default()).unwrap();
+            let out = render::render_frame(&j, &d, &params, Some(&m)).unwrap();
+            let png = images::encode_rgb8(out.snowy.as_ref().unwrap()).unwrap();
+            black_box(png.len())
+        })
+    });
+    let j = calib::warp_to_event_view(&big, &h, (640, 480));
+    g.bench_function("warp 1440x1080 -> 640x480", |b| {
+        b.iter(|| black_box(calib::warp_to_event_view(&big, &h, (640, 480))))
+    });
+    g.bench_function("haze", |b| {
+        b.iter(|| black_box(render::haze(&j, &d, 0.8, 1.2).unwrap()))
+    });
+    let hz = render::haze(&j, &d, 0.8, 1.2).unwrap();
+    let lum = hz.luminance();
+    g.bench_function("brightness (blur sigma 15)", |b| {
+        b.iter(|| black_box(render::brightness(&lum, 0.8, &SnowLight::default()).unwrap()))
+    });
+    g.bench_function("matte (1.3 M snow events)", |b| {
+        b.iter(|| {
+            black_box(render::coverage_matte(
+                &snow,
+                size,
+                t0,
+                t1,
+                PresenceParams::default(),
+            ))
+        })
+    });
+    let m = render::coverage_matte(&snow, size, t0, t1, PresenceParams::default()).unwrap();
+    let bright = render::brightness(&lum, 0.8, &SnowLight::default()).unwrap();
+    g.bench_function("blend (over)", |b| {
+        b.iter(|| black_box(render::snowy(&hz, &m.coverage(), &bright, 0.9, Blend::Over)))
+    });
+    g.bench_function("png encode (8-bit RGB)", |b| {
+        b.iter(|| black_box(images::encode_rgb8(&hz).unwrap().len()))
+    });
+    g.finish();
+}
+
+fn python() -> String {
+    std::env::var("SNOWKEY_PYTHON").unwrap_or_else(|_| {
+        let v = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+        if v.is_file() {
+            v.display().to_string()
+        } else {
+            "python3".into()
+        }
+    })
+}
+
+fn dpt_like_model() -> PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let model = root.join("models/vit_dpt_like.onnx");
+    if !model.is_file() {
+        let st = std::process::Command::new(python())
+            .arg(root.join("py/make_tiny_dpt.py"))
+            .args(["--kind", "vit", "--out"])
+            .arg(&model)
+            .status()
+            .expect("run py/make_tiny_dpt.py (set SNOWKEY_PYTHON or `make venv`)");
+        assert!(st.success(), "make_tiny_dpt.py --kind vit failed");
+    }
+    model
+}
+
+fn depth_inference(c: &mut Criterion) {
+    if std::env::var("SNOWKEY_BENCH_DEPTH").is_ok_and(|v| v == "0") {
+        return;
+    }
+    let model = dpt_like_model();
+    let mut g = c.benchmark_group("depth_inference_vit_b16_1thread");
+    g.sample_size(10).measurement_time(Duration::from_secs(10));
+    for preset in [
+        Preset::midas_small(),
+        Preset::dpt(),
+        Preset::depth_anything_v2(),
+    ] {
+        let size = preset.input_size((640, 480));
+        let name = format!("{:?} {}x{}", preset.name, size.0, size.1);
+        let net = OnnxDepth::load(&model, preset, OnnxOptions::default()).unwrap();
+        let x: Vec<f32> = (0..3 * size.0 * size.1)
+            .map(|i| (i as f32 * 1e-3).sin())
+            .collect();
+        g.bench_function(name, |b| {
+            b.iter(|| black_box(net.infer(x.clone(), size).unwrap().0.len()))
+        });
+    }
+    g.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = frame_side, depth_inference
+}
 criterion_main!(benches);

@@ -50,3 +50,38 @@ fn empty_exposure_is_an_error() {
     .unwrap_err();
     assert!(e.to_string().contains("t1 > t0"), "{e}");
 }
+
+#[test]
+fn slicing_to_the_exposure_is_exact() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let size = SensorSize::new(6, 5);
+    let mut e = Events::new();
+    let mut t = 0i64;
+    for _ in 0..20_000 {
+        t += rng.random_range(0..40);
+        e.push(
+            rng.random_range(0..6),
+            rng.random_range(0..5),
+            t,
+            rng.random_range(0..2),
+        );
+    }
+    let p = PresenceParams {
+        overlap_window: Micros(300),
+        max_occlusion: Micros(2_000),
+    };
+    for (t0, t1) in [
+        (100_000, 130_000),
+        (0, 5),
+        (t - 10, t + 3000),
+        (250_000, 250_001),
+    ] {
+        let m = render::coverage_matte(&e, size, Micros(t0), Micros(t1), p).unwrap();
+        assert_eq!(
+            m.covered_us,
+            covered_us(&e, size, Micros(t0), Micros(t1), p),
+            "[{t0}, {t1}]"
+        );
+    }
+}

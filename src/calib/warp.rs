@@ -55,13 +55,18 @@ pub fn warp_bilinear(src: &Rgb, h: &Matrix3<f64>, (w, ht): (usize, usize)) -> (R
     if sw == 0 || sh == 0 {
         return (out, w * ht);
     }
+    let col0 = h.column(0).into_owned();
     for v in 0..ht {
+        // h (u, v, 1) = h (0, v, 1) + u h[:, 0], exactly as map_point up to rounding.
+        let row0 = h * Vector3::new(0.0, v as f64, 1.0);
         for u in 0..w {
             let o = v * w + u;
-            let Some((x, y)) = map_point(h, u as f64, v as f64) else {
+            let p = row0 + col0 * u as f64;
+            if p.z <= 0.0 {
                 outside += 1;
                 continue;
-            };
+            }
+            let (x, y) = (p.x / p.z, p.y / p.z);
             if !(x > -1.0 && y > -1.0 && x < sw as f64 && y < sh as f64) {
                 outside += 1;
                 continue;

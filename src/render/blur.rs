@@ -25,17 +25,20 @@ fn reflect(i: i64, n: usize) -> usize {
     (if m < n { m } else { 2 * n - 1 - m }) as usize
 }
 
-/// 1-D symmetric convolution of `pad` (length `out.len() + 2r`) into `out`.
+/// 1-D symmetric convolution of `pad` (length `out.len() + 2r`) into `out`, one tap at a
+/// time over the whole row (vectorises).
 #[inline]
 fn convolve_row(pad: &[f64], half: &[f64], out: &mut [f64]) {
     let r = half.len() - 1;
-    for (x, o) in out.iter_mut().enumerate() {
-        let c = x + r;
-        let mut acc = half[0] * pad[c];
-        for (j, &w) in half.iter().enumerate().skip(1) {
-            acc += w * (pad[c - j] + pad[c + j]);
+    let n = out.len();
+    for (o, &p) in out.iter_mut().zip(&pad[r..r + n]) {
+        *o = half[0] * p;
+    }
+    for (j, &w) in half.iter().enumerate().skip(1) {
+        let (a, b) = (&pad[r - j..r - j + n], &pad[r + j..r + j + n]);
+        for ((o, &p), &q) in out.iter_mut().zip(a).zip(b) {
+            *o += w * (p + q);
         }
-        *o = acc;
     }
 }
 

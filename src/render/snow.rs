@@ -193,7 +193,16 @@ pub fn coverage_matte(
     if t1 <= t0 {
         return Err(RenderError::Exposure { t0: t0.0, t1: t1.0 });
     }
-    let covered = covered_us(snow, size, t0, t1, params);
+    // Both presence rules look back at most L = max(w, m) from any event (§4), so only the
+    // events within L of the exposure matter: slice them out (exact, and the cost follows
+    // the exposure instead of the length of the stream).
+    let l = params.overlap_window.0.max(params.max_occlusion.0).max(0);
+    let range = snow.window_range(Micros(t0.0 - l), Micros(t1.0 + l + 1));
+    let covered = if range.len() == snow.len() {
+        covered_us(snow, size, t0, t1, params)
+    } else {
+        covered_us(&snow.slice(range), size, t0, t1, params)
+    };
     Ok(Matte {
         width: size.width as usize,
         height: size.height as usize,
