@@ -26,13 +26,9 @@ pub enum SimCommand {
     Scene(SceneArgs),
 }
 
-/// Arguments of `snowkey simulate scene` (filled in by the scene generator).
-#[derive(Debug, clap::Args)]
-pub struct SceneArgs {
-    /// Arguments of the scene generator.
-    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
-    pub rest: Vec<String>,
-}
+#[path = "simulate_scene.rs"]
+mod scene_cmd;
+pub use scene_cmd::SceneArgs;
 
 /// The event-camera model's flags, shared by `snow` and `scene`.
 #[derive(Debug, Clone, ClapArgs)]
@@ -203,8 +199,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
 }
 
-fn run_scene(_args: SceneArgs) -> anyhow::Result<()> {
-    bail!("`snowkey simulate scene` is not available in this build yet (the scene generator has not landed)")
+fn run_scene(args: SceneArgs) -> anyhow::Result<()> {
+    scene_cmd::run(args)
 }
 
 /// Output format: `--format`, else the extension (`.raw` EVT 3.0, `.h5` DSEC, and the

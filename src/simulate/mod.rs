@@ -3,6 +3,7 @@
 //! passed in; sub-seeds are derived with [`sub_seed`].
 
 pub mod camera;
+pub mod scene;
 pub mod snow;
 
 pub use camera::{CameraParams, EventCamera};
