@@ -1,6 +1,6 @@
 //! `snowkey convert IN OUT`: stream events from any readable format into another.
 
-use anyhow::{bail, Context};
+use anyhow::bail;
 use snowkey::io::{
     create_sink, open_events, CsvHeader, CsvOptions, DecodeReport, Format, OpenOptions, TimeUnit,
 };
@@ -51,6 +51,10 @@ pub struct ReadArgs {
     /// Unit of CSV/NumPy times: auto (integers µs, decimals/floats seconds), us, s.
     #[arg(long, value_enum, default_value_t = UnitArg::Auto)]
     pub time_unit: UnitArg,
+    /// RAW/DAT only: raise times that go back to the previous event's time (counted);
+    /// without it such streams are kept as decoded (openeb) and sorted outputs refuse them.
+    #[arg(long)]
+    pub clamp_backwards: bool,
 }
 
 fn parse_format(s: &str) -> Result<Format, String> {
@@ -78,6 +82,7 @@ impl ReadArgs {
                     UnitArg::S => TimeUnit::Seconds,
                 },
             },
+            clamp_backwards: self.clamp_backwards,
         }
     }
 }
@@ -178,7 +183,11 @@ pub fn report_lines(r: &DecodeReport) -> Vec<String> {
     add(r.triggers, "external trigger words skipped");
     add(
         r.backwards,
-        "backward time steps kept as decoded (openeb semantics)",
+        "backward time steps in the input (kept as decoded, openeb semantics)",
+    );
+    add(
+        r.clamped,
+        "event times raised to the previous event's (--clamp-backwards)",
     );
     v
 }
@@ -222,8 +231,19 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
         n_out += b.len() as u64;
         if !b.is_empty() {
-            sink.write(&b)
-                .with_context(|| format!("converting {}", a.input.display()))?;
+            if let Err(e) = sink.write(&b) {
+                let back = src.report().backwards;
+                if back > 0 && !a.read.clamp_backwards {
+                    return Err(anyhow::Error::new(e).context(format!(
+                        "{}: the input has {back} backward time step(s) so far (kept as decoded, \
+                         as openeb does); pass --clamp-backwards to repair them",
+                        a.input.display()
+                    )));
+                }
+                return Err(
+                    anyhow::Error::new(e).context(format!("converting {}", a.input.display()))
+                );
+            }
         }
     }
     sink.finish()?;

@@ -133,8 +133,12 @@ pub struct DecodeReport {
     pub truncated_bytes: u64,
     /// External trigger words, skipped (not CD events).
     pub triggers: u64,
-    /// Times the decoded time went back (kept as decoded, following openeb).
+    /// Times an event's time went back (kept as decoded, following openeb, unless
+    /// [`OpenOptions::clamp_backwards`] is set).
     pub backwards: u64,
+    /// Events whose time was raised to the previous event's time
+    /// ([`OpenOptions::clamp_backwards`]).
+    pub clamped: u64,
     /// Human-readable notes (geometry inferred, extension mismatch, ...).
     pub notes: Vec<String>,
 }
@@ -212,6 +216,10 @@ pub struct OpenOptions {
     /// Sensor size override (`--width/--height`); events outside are dropped and counted.
     pub size: Option<SensorSize>,
     pub csv: CsvOptions,
+    /// Repair for RAW/DAT streams whose times go back (openeb keeps them): raise such an
+    /// event's time to the previous event's, counted in [`DecodeReport::clamped`]. CSV and
+    /// NumPy inputs going back are always an error.
+    pub clamp_backwards: bool,
 }
 
 /// Bytes read at the start of a file for detection (the RAW header cap plus a little).
@@ -244,7 +252,14 @@ pub fn open_events(path: &Path, opts: &OpenOptions) -> Result<Box<dyn EventSourc
             (d.format, d.notes)
         }
     };
-    let src = open_as(path, opened, format, opts)?;
+    let mut src = open_as(path, opened, format, opts)?;
+    if opts.clamp_backwards {
+        src = Box::new(ClampBackwards {
+            inner: src,
+            last: None,
+            clamped: 0,
+        });
+    }
     Ok(if notes.is_empty() {
         src
     } else {
@@ -399,6 +414,42 @@ impl EventSource for Clip {
     fn report(&self) -> DecodeReport {
         let mut r = self.inner.report();
         r.dropped_outside += self.dropped;
+        r
+    }
+}
+
+/// Raises times that go back to the previous event's time, counting them.
+struct ClampBackwards {
+    inner: Box<dyn EventSource>,
+    last: Option<i64>,
+    clamped: u64,
+}
+
+impl EventSource for ClampBackwards {
+    fn sensor_size(&self) -> Option<SensorSize> {
+        self.inner.sensor_size()
+    }
+    fn next_batch(&mut self, max: usize) -> Result<Option<Events>, IoError> {
+        let Some(mut b) = self.inner.next_batch(max)? else {
+            return Ok(None);
+        };
+        let mut last = self.last.unwrap_or(i64::MIN);
+        for t in &mut b.t {
+            if *t < last {
+                *t = last;
+                self.clamped += 1;
+            }
+            last = *t;
+        }
+        self.last = b.t.last().copied().or(self.last);
+        Ok(Some(b))
+    }
+    fn dropped(&self) -> u64 {
+        self.inner.dropped()
+    }
+    fn report(&self) -> DecodeReport {
+        let mut r = self.inner.report();
+        r.clamped += self.clamped;
         r
     }
 }

@@ -1,0 +1,312 @@
+//! `snowkey convert` end to end: lossless chains between formats and bad input.
+
+use assert_cmd::Command;
+use snowkey::io::{read_all, OpenOptions};
+use snowkey::Events;
+use std::path::{Path, PathBuf};
+
+fn fixture(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/fixtures/prophesee")
+        .join(name)
+}
+
+fn snowkey() -> Command {
+    Command::cargo_bin("snowkey").unwrap()
+}
+
+fn read(p: &Path) -> Events {
+    read_all(p, &OpenOptions::default()).unwrap().0
+}
+
+fn expected_evt3() -> Events {
+    read(&fixture("evk3_gen41_evt3.expected.npz"))
+}
+
+/// Run `snowkey convert args...`, returning (success, stderr).
+fn convert(args: &[&str]) -> (bool, String) {
+    let out = snowkey().arg("convert").args(args).output().unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn convert_chain_dsec_csv_npy_is_lossless() {
+    let d = tempfile::tempdir().unwrap();
+    let want = expected_evt3();
+    let raw = fixture("evk3_gen41_evt3.raw");
+    let h5 = d.path().join("a.h5");
+    let csv = d.path().join("b.csv");
+    let npy = d.path().join("c.npy");
+    let h5b = d.path().join("d.h5");
+    let npz = d.path().join("e.npz");
+    let raw2 = d.path().join("f.raw");
+    let steps: [(&Path, &Path, &[&str]); 6] = [
+        (&raw, &h5, &[]),
+        (&h5, &csv, &[]),
+        (&csv, &npy, &[]),
+        (&npy, &h5b, &["--width", "1280", "--height", "720"]),
+        (&h5b, &npz, &["--to", "npz"]),
+        (&npz, &raw2, &["--width", "1280", "--height", "720"]),
+    ];
+    for (a, b, extra) in steps {
+        let mut args = vec![s(a), s(b)];
+        args.extend_from_slice(extra);
+        let (ok, err) = convert(&args);
+        assert!(ok, "{} -> {}: {err}", a.display(), b.display());
+        assert!(
+            err.contains("219596 events decoded, 219596 written"),
+            "{err}"
+        );
+        assert!(read(b) == want, "{}: events differ", b.display());
+    }
+    // h5 -> csv -> h5 gives the same DSEC datasets back (t_offset included).
+    let back = snowkey::io::dsec::DsecEventFile::open(&h5b).unwrap();
+    let first = snowkey::io::dsec::DsecEventFile::open(&h5).unwrap();
+    assert_eq!(back.t_offset(), first.t_offset());
+    assert_eq!(back.ms_to_idx(), first.ms_to_idx());
+}
+
+#[test]
+fn wrong_extension_is_read_by_content_with_a_warning() {
+    let d = tempfile::tempdir().unwrap();
+    let fake = d.path().join("recording.csv");
+    std::fs::copy(fixture("evk3_gen41_evt3.raw"), &fake).unwrap();
+    let out = d.path().join("out.npy");
+    let (ok, err) = convert(&[s(&fake), s(&out)]);
+    assert!(ok, "{err}");
+    assert!(err.contains("does not match the content"), "{err}");
+    assert!(read(&out) == expected_evt3());
+}
+
+fn payload_of(raw: &Path) -> Vec<u8> {
+    let b = std::fs::read(raw).unwrap();
+    let h = snowkey::io::prophesee::RawHeader::parse(&b).unwrap();
+    b[h.data_offset..].to_vec()
+}
+
+#[test]
+fn raw_without_header_needs_format_and_geometry() {
+    let d = tempfile::tempdir().unwrap();
+    let bare = d.path().join("bare.raw");
+    std::fs::write(&bare, payload_of(&fixture("evk3_gen41_evt3.raw"))).unwrap();
+    let out = d.path().join("out.csv");
+    let (ok, err) = convert(&[s(&bare), s(&out)]);
+    assert!(!ok);
+    assert!(
+        err.contains("bare.raw") && err.contains("--format"),
+        "{err}"
+    );
+    let (ok, err) = convert(&[s(&bare), s(&out), "--format", "evt3"]);
+    assert!(!ok);
+    assert!(err.contains("--width"), "{err}");
+    assert!(!out.exists());
+    let (ok, err) = convert(&[
+        s(&bare),
+        s(&out),
+        "--format",
+        "evt3",
+        "--width",
+        "1280",
+        "--height",
+        "720",
+    ]);
+    assert!(ok, "{err}");
+    assert!(read(&out) == expected_evt3());
+}
+
+#[test]
+fn raw_header_without_geometry_is_an_error() {
+    let d = tempfile::tempdir().unwrap();
+    let f = d.path().join("nogeo.raw");
+    let mut b = b"% evt 3.0\n% date today\n".to_vec();
+    b.extend(payload_of(&fixture("evk3_gen41_evt3.raw")));
+    std::fs::write(&f, b).unwrap();
+    let (ok, err) = convert(&[s(&f), s(&d.path().join("o.csv"))]);
+    assert!(!ok);
+    assert!(
+        err.contains("nogeo.raw") && err.contains("geometry") && err.contains("--width"),
+        "{err}"
+    );
+}
+
+#[test]
+fn events_outside_geometry_are_dropped_and_counted() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("small.csv");
+    let raw = fixture("evk3_gen41_evt3.raw");
+    let (ok, err) = convert(&[s(&raw), s(&out), "--width", "640", "--height", "480"]);
+    assert!(ok, "{err}");
+    let want = expected_evt3();
+    let inside = (0..want.len())
+        .filter(|&i| want.x[i] < 640 && want.y[i] < 480)
+        .count();
+    let dropped = want.len() - inside;
+    assert!(dropped > 0);
+    assert!(
+        err.contains(&format!(
+            "warning: {dropped} events outside the sensor geometry dropped"
+        )),
+        "{err}"
+    );
+    assert_eq!(read(&out).len(), inside);
+}
+
+#[test]
+fn csv_time_going_back_names_the_line_and_leaves_no_output() {
+    let d = tempfile::tempdir().unwrap();
+    let f = d.path().join("back.csv");
+    std::fs::write(&f, "t,x,y,p\n10,1,1,1\n20,2,2,0\n15,3,3,1\n").unwrap();
+    let out = d.path().join("o.npy");
+    let (ok, err) = convert(&[s(&f), s(&out)]);
+    assert!(!ok);
+    assert!(
+        err.contains("back.csv") && err.contains("line 4") && err.contains("goes back"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read_dir(d.path()).unwrap().count(),
+        1,
+        "no output or temp file left"
+    );
+}
+
+#[test]
+fn npy_time_going_back_names_the_row() {
+    let d = tempfile::tempdir().unwrap();
+    let f = d.path().join("back.npy");
+    let mut b = snowkey::io::npy_header::build("'<i8'", "(3, 4)", None);
+    for row in [[10i64, 1, 1, 1], [30, 2, 2, 0], [20, 3, 3, 1]] {
+        for v in row {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    std::fs::write(&f, b).unwrap();
+    let (ok, err) = convert(&[s(&f), s(&d.path().join("o.csv"))]);
+    assert!(!ok);
+    assert!(err.contains("back.npy") && err.contains("row 2"), "{err}");
+}
+
+fn evt3_file(path: &Path, words: &[u16]) {
+    let mut b = b"% evt 3.0\n% format EVT3;height=720;width=1280\n% end\n".to_vec();
+    for w in words {
+        b.extend_from_slice(&w.to_le_bytes());
+    }
+    std::fs::write(path, b).unwrap();
+}
+
+#[test]
+fn raw_time_going_back_is_kept_counted_and_repairable() {
+    let d = tempfile::tempdir().unwrap();
+    let f = d.path().join("back.raw");
+    // TIME_HIGH 1, TIME_LOW 0x100, y 5, x 7; TIME_LOW 0x010 (back), x 8.
+    evt3_file(&f, &[0x8001, 0x6100, 0x0005, 0x2007, 0x6010, 0x2008]);
+    let (ev, _) = read_all(&f, &OpenOptions::default()).unwrap();
+    assert_eq!(
+        ev.t,
+        vec![4096 + 0x100, 4096 + 0x10],
+        "openeb keeps the back-step"
+    );
+    let out = d.path().join("o.csv");
+    let (ok, err) = convert(&[s(&f), s(&out)]);
+    assert!(!ok);
+    assert!(err.contains("--clamp-backwards"), "{err}");
+    assert!(!out.exists());
+    let (ok, err) = convert(&[s(&f), s(&out), "--clamp-backwards"]);
+    assert!(ok, "{err}");
+    assert!(err.contains("1 event times raised"), "{err}");
+    assert_eq!(read(&out).t, vec![4096 + 0x100, 4096 + 0x100]);
+}
+
+#[test]
+fn truncated_last_word_is_a_counted_repair() {
+    let d = tempfile::tempdir().unwrap();
+    let f = d.path().join("cut.raw");
+    let b = std::fs::read(fixture("fx3_gen3_evt2.raw")).unwrap();
+    std::fs::write(&f, &b[..b.len() - 3]).unwrap();
+    let out = d.path().join("o.npy");
+    let (ok, err) = convert(&[s(&f), s(&out)]);
+    assert!(ok, "{err}");
+    assert!(
+        err.contains("1 bytes of a truncated last word ignored"),
+        "{err}"
+    );
+    assert!(err.contains("truncated recording"), "{err}");
+    let want = read(&fixture("fx3_gen3_evt2.expected.npz"));
+    let got = read(&out);
+    assert_eq!(got.len(), want.len() - 1);
+    assert!(got == want.slice(0..want.len() - 1));
+}
+
+#[test]
+fn garbage_is_an_error_without_output() {
+    let d = tempfile::tempdir().unwrap();
+    let f = d.path().join("noise.bin");
+    let bytes: Vec<u8> = (0..10_000u32)
+        .map(|i| (i.wrapping_mul(2654435761) >> 13) as u8)
+        .collect();
+    std::fs::write(&f, bytes).unwrap();
+    let out = d.path().join("o.csv");
+    let (ok, err) = convert(&[s(&f), s(&out)]);
+    assert!(!ok);
+    assert!(
+        err.contains("noise.bin") && err.contains("not a known event file"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
+
+#[test]
+fn metavision_hdf5_is_explained() {
+    let d = tempfile::tempdir().unwrap();
+    let f = d.path().join("mv.hdf5");
+    {
+        let h = hdf5::File::create(&f).unwrap();
+        let g = h.create_group("CD").unwrap();
+        g.new_dataset::<u8>().shape(4).create("events").unwrap();
+    }
+    let (ok, err) = convert(&[s(&f), s(&d.path().join("o.csv"))]);
+    assert!(!ok);
+    assert!(
+        err.contains("ECF") && err.contains("metavision_file_to_dat"),
+        "{err}"
+    );
+}
+
+#[test]
+fn roi_and_time_shift() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("roi.raw");
+    let raw = fixture("fx3_gen3_evt2.raw");
+    let args = [
+        s(&raw),
+        s(&out),
+        "--to",
+        "evt2",
+        "--roi",
+        "100,50,200,100",
+        "--time-shift",
+        "first",
+    ];
+    let (ok, err) = convert(&args);
+    assert!(ok, "{err}");
+    let want = read(&fixture("fx3_gen3_evt2.expected.npz"));
+    let t0 = want.t[0];
+    let mut exp = Events::new();
+    for i in 0..want.len() {
+        let (x, y) = (want.x[i], want.y[i]);
+        if (100..300).contains(&x) && (50..150).contains(&y) {
+            exp.push(x - 100, y - 50, want.t[i] - t0, want.p[i]);
+        }
+    }
+    let (got, size) = read_all(&out, &OpenOptions::default()).unwrap();
+    assert_eq!(size, Some(snowkey::SensorSize::new(200, 100)));
+    assert!(got == exp);
+    assert!(err.contains("outside the ROI dropped"), "{err}");
+}
