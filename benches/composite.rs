@@ -276,6 +276,56 @@ fn cpu_benches(c: &mut Criterion<CpuTime>) {
 
 fn wall_benches(c: &mut Criterion) {
     group(c, "composite_640x480_wall", false);
+    cli_file_to_file(c);
+}
+
+/// `snowkey composite` on DSEC-layout files (Blosc zstd), 20 M + 4 M events, wall time.
+fn cli_file_to_file(c: &mut Criterion) {
+    use snowkey::io::dsec::{DsecWriteOptions, DsecWriter};
+    let d = data();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let write = |name: &str, ev: &Events| {
+        let mut w =
+            DsecWriter::create(dir.path().join(name), DsecWriteOptions::default()).expect("create");
+        for k in (0..ev.len()).step_by(1 << 20) {
+            w.write(&ev.slice(k..(k + (1 << 20)).min(ev.len())), None)
+                .expect("write");
+        }
+        w.finish().expect("finish");
+    };
+    write("bg.h5", &d.bg);
+    write("snow.h5", &d.snow);
+    let lum: Vec<u16> = d
+        .frame
+        .luminance
+        .iter()
+        .map(|&v| snowkey::io::images::to_u16(v))
+        .collect();
+    let lum_path = dir.path().join("lum.png");
+    snowkey::io::images::write_grey16_raw(&lum_path, W as usize, H as usize, &lum).expect("png");
+    let exe = env!("CARGO_BIN_EXE_snowkey");
+    let mut g = c.benchmark_group("composite_640x480_wall");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements((d.bg.len() + d.snow.len()) as u64));
+    g.bench_function("cli_file_to_file", |b| {
+        b.iter(|| {
+            let st = std::process::Command::new(exe)
+                .arg("composite")
+                .arg("--background")
+                .arg(dir.path().join("bg.h5"))
+                .arg("--snow")
+                .arg(dir.path().join("snow.h5"))
+                .arg("--luminance")
+                .arg(&lum_path)
+                .args(["--brightness-value", "0.8", "--out"])
+                .arg(dir.path().join("out.h5"))
+                .stdout(std::process::Stdio::null())
+                .status()
+                .expect("run snowkey");
+            assert!(st.success());
+        })
+    });
+    g.finish();
 }
 
 criterion_group! {

@@ -197,6 +197,12 @@ pub fn time_scale(t: i64, offset_us: i64, speed: f64) -> f64 {
     (t - offset_us) as f64 / speed
 }
 
+/// [`time_scale`] on real-valued times (to check that `s` then `1/s` is the identity).
+#[inline]
+pub fn time_scale_f(t: f64, offset_us: f64, speed: f64) -> f64 {
+    (t - offset_us) / speed
+}
+
 /// `t' = T_seq + round_half_up((t - o) / s)`, rounding `floor(v + 0.5)` in f64.
 #[inline]
 pub fn time_map(t: i64, offset_us: i64, speed: f64, t_seq: i64) -> i64 {

@@ -1,0 +1,224 @@
+//! Property tests of the snow augmentation (spec/compositing.md §3).
+
+use nalgebra::Vector3;
+use proptest::prelude::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use snowkey::augment::{
+    apply, apply_layer, base_placement, flip_x, place, placement, time_map, time_scale_f,
+    AugmentBounds, LayerAugment, LayerMerge, Similarity, SnowAugment,
+};
+use snowkey::{Events, SensorSize};
+
+const SRC: SensorSize = SensorSize::new(1280, 720);
+const DST: SensorSize = SensorSize::new(640, 480);
+
+fn sim() -> impl Strategy<Value = Similarity> {
+    (-0.5..0.5f64, 0.7..1.4f64, -40.0..40.0f64, -40.0..40.0f64).prop_map(|(r, s, tx, ty)| {
+        Similarity {
+            rotation_rad: r,
+            scale: s,
+            tx,
+            ty,
+        }
+    })
+}
+
+fn source_stream() -> impl Strategy<Value = Events> {
+    prop::collection::vec((0i64..300, 0..SRC.width, 0..SRC.height, 0u8..2), 0..200).prop_map(|v| {
+        let mut t = 0;
+        let mut ev = Events::new();
+        for (dt, x, y, p) in v {
+            t += dt;
+            ev.push(x, y, t, p);
+        }
+        ev
+    })
+}
+
+fn augment() -> impl Strategy<Value = SnowAugment> {
+    (
+        0.25..4.0f64,
+        any::<bool>(),
+        prop::collection::vec((0i64..20_000, sim()), 1..4),
+    )
+        .prop_map(|(speed, flip, l)| SnowAugment {
+            speed,
+            flip,
+            layers: l
+                .into_iter()
+                .map(|(offset_us, jitter)| LayerAugment { offset_us, jitter })
+                .collect(),
+        })
+}
+
+proptest! {
+    #[test]
+    fn speed_then_inverse_is_identity_before_rounding(
+        t in -1e12..1e12f64, o in -1e9..1e9f64, s in 0.01..100.0f64,
+    ) {
+        let u = time_scale_f(t, o, s);
+        let back = time_scale_f(u, 0.0, 1.0 / s) + o;
+        prop_assert!((back - t).abs() <= 1e-9 * t.abs().max(1.0) + 1e-6, "{} -> {}", t, back);
+    }
+
+    #[test]
+    fn time_map_rounds_half_up_and_is_monotone(
+        t in 0i64..1_000_000, d in 0i64..1000, o in 0i64..100_000, s in 0.1..10.0f64,
+        seq in -1_000_000i64..1_000_000,
+    ) {
+        let a = time_map(t, o, s, seq);
+        let v = (t - o) as f64 / s;
+        prop_assert_eq!(a, seq + (v + 0.5).floor() as i64);
+        prop_assert!(time_map(t + d, o, s, seq) >= a);
+    }
+
+    #[test]
+    fn flip_twice_is_identity(x in 0u16..1280) {
+        prop_assert_eq!(flip_x(flip_x(x, 1280), 1280), x);
+        prop_assert_eq!(flip_x(0, 1280), 1279);
+    }
+
+    #[test]
+    fn placement_maps_corners_where_the_homography_says(j in sim()) {
+        let h = placement(SRC, DST, &j);
+        let (cxs, cys) = ((SRC.width as f64 - 1.0) / 2.0, (SRC.height as f64 - 1.0) / 2.0);
+        let (cxt, cyt) = ((DST.width as f64 - 1.0) / 2.0, (DST.height as f64 - 1.0) / 2.0);
+        let k = (640.0f64 / 1280.0).max(480.0 / 720.0);
+        let (sn, cs) = j.rotation_rad.sin_cos();
+        for (x, y) in [(0.0, 0.0), (1279.0, 0.0), (0.0, 719.0), (1279.0, 719.0), (cxs, cys)] {
+            // Written out by hand: base fill-crop scale, then the similarity about the centre.
+            let (bu, bv) = (k * (x - cxs) + cxt, k * (y - cys) + cyt);
+            let (du, dv) = (bu - cxt, bv - cyt);
+            let u = cxt + j.tx + j.scale * (cs * du - sn * dv);
+            let v = cyt + j.ty + j.scale * (sn * du + cs * dv);
+            let q = h * Vector3::new(x, y, 1.0);
+            prop_assert!((q.x / q.z - u).abs() < 1e-9 && (q.y / q.z - v).abs() < 1e-9);
+            let (ru, rv) = ((u + 0.5).floor(), (v + 0.5).floor());
+            let inside = ru >= 0.0 && rv >= 0.0 && ru < 640.0 && rv < 480.0;
+            let want = inside.then_some((ru as u16, rv as u16));
+            prop_assert_eq!(place(&h, x, y, DST), want);
+        }
+    }
+
+    #[test]
+    fn layers_stream_in_batches_like_in_memory(
+        ev in source_stream(), aug in augment(), cuts in prop::collection::vec(1usize..50, 1..20),
+    ) {
+        let want = apply(&ev, SRC, DST, &aug, 1_000_000);
+        let k = aug.layers.len();
+        let mut m = LayerMerge::new(k);
+        let mut got = Events::new();
+        let mut pos = vec![0usize; k];
+        let mut c = cuts.iter().cycle();
+        while pos.iter().any(|&p| p < ev.len()) {
+            #[allow(clippy::needless_range_loop)]
+            for l in 0..k {
+                let n = (*c.next().unwrap()).min(ev.len() - pos[l]);
+                let b = apply_layer(&ev.slice(pos[l]..pos[l] + n), SRC, DST, &aug, l, 1_000_000);
+                m.push(l, &b);
+                pos[l] += n;
+                if pos[l] == ev.len() {
+                    m.finish(l);
+                }
+            }
+            got.extend_from(&m.pop_ready());
+        }
+        got.extend_from(&m.pop_ready());
+        prop_assert_eq!(m.buffered(), 0);
+        prop_assert_eq!(got, want);
+    }
+}
+
+#[test]
+fn base_placement_fills_the_target() {
+    let b = base_placement(SRC, DST);
+    // k = max(0.5, 0.667) = 2/3: the height fills, the width is cropped.
+    let c = b * Vector3::new(639.5, 359.5, 1.0);
+    assert!((c.x - 319.5).abs() < 1e-12 && (c.y - 239.5).abs() < 1e-12);
+    let top = b * Vector3::new(639.5, 0.0, 1.0);
+    let bottom = b * Vector3::new(639.5, 719.0, 1.0);
+    assert!((bottom.y - top.y - 479.3333333333333).abs() < 1e-9);
+}
+
+#[test]
+fn layers_merge_ties_by_layer_then_source_order() {
+    // Two identical layers: every event appears twice, layer 0 first.
+    let ev = Events::from_arrays(
+        vec![10, 20, 30],
+        vec![5, 5, 5],
+        vec![0, 0, 7],
+        vec![1, 0, 1],
+    )
+    .unwrap();
+    let l = LayerAugment {
+        offset_us: 0,
+        jitter: Similarity::default(),
+    };
+    let aug = SnowAugment {
+        speed: 1.0,
+        flip: false,
+        layers: vec![l, l],
+    };
+    let s = SensorSize::new(64, 48);
+    let out = apply(&ev, s, s, &aug, 0);
+    assert_eq!(out.t, vec![0, 0, 0, 0, 7, 7]);
+    assert_eq!(out.x, vec![10, 20, 10, 20, 30, 30]);
+}
+
+#[test]
+fn draw_is_seeded_and_serialisable() {
+    let b = AugmentBounds {
+        speed: (0.5, 2.0),
+        flip_probability: 0.5,
+        density: (1, 4),
+        offset_us: (0, 1_000_000),
+        rotation_deg: 10.0,
+        scale: (0.9, 1.1),
+        translate_px: 20.0,
+    };
+    let a = SnowAugment::draw(&b, &mut ChaCha8Rng::seed_from_u64(3)).unwrap();
+    let a2 = SnowAugment::draw(&b, &mut ChaCha8Rng::seed_from_u64(3)).unwrap();
+    assert_eq!(a, a2);
+    assert!((1..=4).contains(&a.layers.len()));
+    assert!(a.speed >= 0.5 && a.speed <= 2.0);
+    for l in &a.layers {
+        assert!(l.jitter.rotation_rad.abs() <= 10f64.to_radians());
+        assert!(l.jitter.tx.abs() <= 20.0 && (0.9..=1.1).contains(&l.jitter.scale));
+    }
+    let json = serde_json::to_string(&a).unwrap();
+    let back: SnowAugment = serde_json::from_str(&json).unwrap();
+    // serde_json parses floats to within an ulp.
+    assert_eq!((back.flip, back.layers.len()), (a.flip, a.layers.len()));
+    assert!((back.speed - a.speed).abs() < 1e-12);
+    for (l, m) in back.layers.iter().zip(&a.layers) {
+        assert_eq!(l.offset_us, m.offset_us);
+        assert!((l.jitter.tx - m.jitter.tx).abs() < 1e-9);
+    }
+    let bad = AugmentBounds {
+        speed: (0.0, 1.0),
+        ..Default::default()
+    };
+    let e = SnowAugment::draw(&bad, &mut ChaCha8Rng::seed_from_u64(3)).unwrap_err();
+    assert!(e.to_string().contains("augment.speed"), "{e}");
+}
+
+#[test]
+fn identity_augment_keeps_events_and_drops_outside() {
+    let s = SensorSize::new(64, 48);
+    let ev = Events::from_arrays(
+        vec![0, 63, 70],
+        vec![0, 47, 1],
+        vec![1, 2, 3],
+        vec![1, 0, 1],
+    )
+    .unwrap();
+    let out = apply(&ev, s, s, &SnowAugment::identity(), 100);
+    assert_eq!(out.x, vec![0, 63]);
+    assert_eq!(out.t, vec![101, 102]);
+    let flipped = SnowAugment {
+        flip: true,
+        ..SnowAugment::identity()
+    };
+    assert_eq!(apply(&ev, s, s, &flipped, 0).x, vec![63, 0]);
+}
