@@ -108,6 +108,61 @@ fn frame_side(c: &mut Criterion) {
         b.iter(|| black_box(images::encode_rgb8(&hz).unwrap().len()))
     });
     g.finish();
+    cpu_time_per_frame(&big, &h, &d, &snow, &params);
+}
+
+/// CPU time of this thread in ns (`/proc/thread-self/schedstat`, first field), which a
+/// loaded machine does not inflate the way it inflates wall-clock time.
+fn thread_cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace().next()?.parse().ok()
+}
+
+fn cpu_time_per_frame(
+    big: &Rgb,
+    h: &nalgebra::Matrix3<f64>,
+    d: &[f32],
+    snow: &Events,
+    p: &FrameParams,
+) {
+    let size = SensorSize::new(640, 480);
+    let n = 10;
+    let Some(start) = thread_cpu_ns() else { return };
+    let mut parts = [0u64; 5];
+    for _ in 0..n {
+        let c0 = thread_cpu_ns().unwrap_or(0);
+        let j = calib::warp_to_event_view(big, h, (640, 480));
+        let c1 = thread_cpu_ns().unwrap_or(0);
+        let m = render::coverage_matte(
+            snow,
+            size,
+            Micros(20_000),
+            Micros(60_000),
+            PresenceParams::default(),
+        )
+        .unwrap();
+        let c2 = thread_cpu_ns().unwrap_or(0);
+        let out = render::render_frame(&j, d, p, Some(&m)).unwrap();
+        let c3 = thread_cpu_ns().unwrap_or(0);
+        black_box(
+            images::encode_rgb8(out.snowy.as_ref().unwrap())
+                .unwrap()
+                .len(),
+        );
+        let c4 = thread_cpu_ns().unwrap_or(0);
+        for (k, (a, b)) in [(c0, c1), (c1, c2), (c2, c3), (c3, c4), (c0, c4)]
+            .iter()
+            .enumerate()
+        {
+            parts[k] += b - a;
+        }
+    }
+    let total = thread_cpu_ns().unwrap_or(start) - start;
+    let ms = |v: u64| v as f64 / n as f64 / 1e6;
+    eprintln!(
+        "frame side CPU time per 640x480 frame (mean of {n}): total {:.1} ms = warp {:.1} + matte {:.1} + haze/brightness/blend {:.1} + png {:.1}",
+        ms(total), ms(parts[0]), ms(parts[1]), ms(parts[2]), ms(parts[3])
+    );
 }
 
 fn python() -> String {
