@@ -9,6 +9,7 @@
 //!   use_sample_covariance=False, channel_axis=-1, data_range=255)`, full frame.
 
 pub mod baseline;
+pub mod predict;
 pub mod psnr;
 pub mod score;
 pub mod ssim;

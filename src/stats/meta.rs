@@ -21,6 +21,8 @@ pub struct SampleMeta {
     pub snow_kept: Option<u64>,
     pub snow_dropped: Option<u64>,
     pub occluded_fraction: Option<f64>,
+    /// Compositor contrast threshold (`composite.contrast`).
+    pub contrast: Option<f64>,
 }
 
 fn get<'a>(v: &'a Value, key: &str) -> Option<&'a Value> {
@@ -109,6 +111,7 @@ impl SampleMeta {
             snow_kept: count(v, "counts.snow_kept", path)?,
             snow_dropped: count(v, "counts.snow_dropped", path)?,
             occluded_fraction: num(v, "occluded_fraction", path)?,
+            contrast: num(v, "composite.contrast", path)?,
         })
     }
 }

@@ -54,6 +54,8 @@ pub enum StatsError {
     Format { path: PathBuf, message: String },
     #[error("{path}: cannot draw plot: {message}")]
     Plot { path: PathBuf, message: String },
+    #[error(transparent)]
+    Events(#[from] crate::io::IoError),
     #[error("{what}: {message}")]
     Input { what: String, message: String },
 }

@@ -231,7 +231,13 @@ pub fn sample_sheet(s: &SampleFiles) -> Result<RgbImage, StatsError> {
     .enumerate()
     {
         image::imageops::replace(&mut out, panel, (k as u32 * w) as i64, band as i64);
-        label(&mut out, (k as u32 * w + 6) as i32, 4, title, 18)?;
+        label(
+            &mut out,
+            (k as u32 * w + 4) as i32,
+            4,
+            title,
+            (w / 7).clamp(8, 18),
+        )?;
     }
     Ok(out)
 }
@@ -242,10 +248,20 @@ pub fn contact_sheet(
     n: usize,
     width: u32,
 ) -> Result<RgbImage, StatsError> {
-    let picks = pick_evenly(samples.len(), n);
+    let sheets: Vec<(usize, RgbImage)> = pick_evenly(samples.len(), n)
+        .into_iter()
+        .map(|i| sample_sheet(&samples[i]).map(|s| (i, s)))
+        .collect::<Result<_, _>>()?;
+    // Never upscale: the sheet is as wide as the narrowest sample sheet, at most `width`.
+    let width = sheets
+        .iter()
+        .map(|(_, s)| s.width())
+        .min()
+        .unwrap_or(width)
+        .min(width)
+        .max(1);
     let mut rows = Vec::new();
-    for i in picks {
-        let sheet = sample_sheet(&samples[i])?;
+    for (i, sheet) in sheets {
         let h = (sheet.height() as u64 * width as u64 / sheet.width().max(1) as u64).max(1) as u32;
         let r = image::imageops::resize(&sheet, width, h, image::imageops::FilterType::Triangle);
         let mut cap = RgbImage::new(width, 24);

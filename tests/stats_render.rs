@@ -1,0 +1,108 @@
+//! `snowkey render events | xyt | sheet` on fabricated data.
+
+mod stats_fixture;
+
+use assert_cmd::Command;
+
+fn snowkey() -> Command {
+    Command::cargo_bin("snowkey").unwrap()
+}
+
+#[test]
+fn event_frame_colours_the_flake_departures() {
+    let ds = tempfile::tempdir().unwrap();
+    stats_fixture::build_evsnow(ds.path(), 1);
+    let seq = ds.path().join("train/seq_a");
+    let out = ds.path().join("ev.png");
+    snowkey()
+        .args(["render", "events"])
+        .arg(seq.join("events/events_000000.h5"))
+        .arg("--image")
+        .arg(seq.join("masked_images/000000.png"))
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .success();
+    let img = image::open(&out).unwrap().into_rgb8();
+    assert_eq!(img.dimensions(), (stats_fixture::W, stats_fixture::H));
+    let mask = image::open(seq.join("mask/000000.png"))
+        .unwrap()
+        .into_luma8();
+    // Every occluded pixel got net OFF events (the flake leaving): drawn in the OFF colour.
+    for (x, y, m) in mask.enumerate_pixels() {
+        if m.0[0] > 127 {
+            assert_eq!(
+                img.get_pixel(x, y).0,
+                snowkey::stats::viz::OFF,
+                "({x}, {y})"
+            );
+        }
+    }
+    // A window before any event leaves the dimmed image only.
+    let out2 = ds.path().join("ev2.png");
+    snowkey()
+        .args(["render", "events"])
+        .arg(seq.join("events/events_000000.h5"))
+        .args(["--t0", "0", "--t1", "10", "--width", "64", "--height", "96"])
+        .arg("-o")
+        .arg(&out2)
+        .assert()
+        .success();
+    let img2 = image::open(&out2).unwrap().into_rgb8();
+    assert!(img2.pixels().all(|p| p.0 == [0, 0, 0]));
+    snowkey()
+        .args(["render", "events"])
+        .arg(seq.join("events/events_000000.h5"))
+        .args(["--t0", "10", "--t1", "5"])
+        .arg("-o")
+        .arg(&out2)
+        .assert()
+        .failure();
+}
+
+#[test]
+fn xyt_views_and_sheet_render() {
+    let ds = tempfile::tempdir().unwrap();
+    stats_fixture::build_dsec_like(ds.path(), 1);
+    let h5 = ds.path().join("train/seq_a/events/left/events.h5");
+    for view in ["oblique", "slices"] {
+        let out = ds.path().join(format!("{view}.png"));
+        snowkey()
+            .args(["render", "xyt"])
+            .arg(&h5)
+            .args(["--view", view, "--width", "64", "--height", "96"])
+            .arg("-o")
+            .arg(&out)
+            .assert()
+            .success();
+        let img = image::open(&out).unwrap().into_rgb8();
+        let lit = img
+            .pixels()
+            .filter(|p| p.0 == snowkey::stats::viz::OFF || p.0[2] > 100)
+            .count();
+        assert!(lit > 50, "{view}: {lit} event pixels");
+    }
+    let out = ds.path().join("sheet.png");
+    snowkey()
+        .args(["render", "sheet"])
+        .arg(ds.path())
+        .args(["--sample", "train/seq_a/000000"])
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .success();
+    let img = image::open(&out).unwrap().into_rgb8();
+    assert_eq!(img.width(), 4 * stats_fixture::W);
+    let e = snowkey()
+        .args(["render", "sheet"])
+        .arg(ds.path())
+        .args(["--sample", "train/none/1"])
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .failure()
+        .get_output()
+        .stderr
+        .clone();
+    assert!(String::from_utf8_lossy(&e).contains("no sample"));
+}
