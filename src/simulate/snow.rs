@@ -109,7 +109,13 @@ fn range_str(r: (f64, f64)) -> String {
 impl SnowParams {
     /// Check every value; errors name the CLI flag.
     pub fn validate(&self) -> Result<(), SimError> {
-        let fin = |v: f64| v.is_finite();
+        self.validate_timing()?;
+        self.validate_flakes()?;
+        self.validate_motion()?;
+        self.camera.validate()
+    }
+
+    fn validate_timing(&self) -> Result<(), SimError> {
         check(
             self.size.width > 0,
             "--width",
@@ -142,6 +148,11 @@ impl SnowParams {
             ms(self.chunk),
             "must be > 0",
         )?;
+        Ok(())
+    }
+
+    fn validate_flakes(&self) -> Result<(), SimError> {
+        let fin = |v: f64| v.is_finite();
         let d = self.density;
         check(fin(d) && d >= 0.0, "--density", d, "must be a number >= 0")?;
         check(d <= 1e6, "--density", d, "at most 1e6 flakes in view")?;
@@ -164,6 +175,22 @@ impl SnowParams {
             "depths must be > 0",
         )?;
         check(d0 <= d1, "--depth", &ds, "MIN must not exceed MAX")?;
+        let (b0, b1) = self.brightness;
+        let bs = range_str(self.brightness);
+        let ok = fin(b0) && fin(b1) && b0 > 0.0 && b1 <= 1.0;
+        check(ok, "--brightness", &bs, "values must be in (0, 1]")?;
+        check(b0 <= b1, "--brightness", &bs, "MIN must not exceed MAX")?;
+        let bl = self.black_level;
+        check(
+            fin(bl) && (0.0..1.0).contains(&bl),
+            "--black-level",
+            bl,
+            "must be in [0, 1)",
+        )
+    }
+
+    fn validate_motion(&self) -> Result<(), SimError> {
+        let fin = |v: f64| v.is_finite();
         let sp = self.speed;
         check(fin(sp) && sp > 0.0, "--speed", sp, "must be > 0 px/s")?;
         let j = self.speed_jitter;
@@ -188,20 +215,7 @@ impl SnowParams {
             "--blur",
             b,
             "must be in [0, 100]",
-        )?;
-        let (b0, b1) = self.brightness;
-        let bs = range_str(self.brightness);
-        let ok = fin(b0) && fin(b1) && b0 > 0.0 && b1 <= 1.0;
-        check(ok, "--brightness", &bs, "values must be in (0, 1]")?;
-        check(b0 <= b1, "--brightness", &bs, "MIN must not exceed MAX")?;
-        let bl = self.black_level;
-        check(
-            fin(bl) && (0.0..1.0).contains(&bl),
-            "--black-level",
-            bl,
-            "must be in [0, 1)",
-        )?;
-        self.camera.validate()
+        )
     }
 }
 
