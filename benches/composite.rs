@@ -10,7 +10,8 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use snowkey::composite::{composite, CompositeParams, Frame};
-use snowkey::{Events, SensorSize};
+use snowkey::simulate::{simulate_snow_to_events, SnowParams};
+use snowkey::{Events, Micros, SensorSize};
 use std::sync::OnceLock;
 use std::time::Duration;
 
@@ -97,36 +98,21 @@ fn background_edges(n: usize, span_us: i64, seed: u64) -> Events {
     ev
 }
 
-/// Synthetic snowfall: falling flakes, each pixel on a flake's path gets an ON at arrival
-/// and an OFF when the flake has passed (about 1–4 ms later).
+/// Snow from the snowfall simulator (`snowkey simulate snow`) on the 640 x 480 sensor:
+/// density chosen for about 1 M events/s, truncated to `n` events.
 fn snowfall(n: usize, span_us: i64, seed: u64) -> Events {
-    let mut r = ChaCha8Rng::seed_from_u64(seed);
-    let mut ev: Vec<(i64, u16, u16, u8)> = Vec::with_capacity(n + 64);
-    while ev.len() < n {
-        let t0 = r.random_range(0..span_us);
-        let (mut x, mut y) = (r.random_range(0.0..W as f64), r.random_range(0.0..H as f64));
-        let vx = r.random_range(-0.3..0.3); // px per 100 µs
-        let vy = r.random_range(0.2..1.5);
-        let dwell = r.random_range(1000..4000);
-        let len = r.random_range(8..64);
-        for k in 0..len {
-            let t = t0 + k * 100;
-            if x < 0.0 || y < 0.0 || x >= W as f64 || y >= H as f64 {
-                break;
-            }
-            ev.push((t, x as u16, y as u16, 1));
-            ev.push((t + dwell, x as u16, y as u16, 0));
-            x += vx;
-            y += vy;
-        }
+    let p = SnowParams {
+        size: SensorSize::new(W, H),
+        duration: Micros(span_us),
+        seed,
+        density: 42.0 * scale(),
+        ..SnowParams::default()
+    };
+    let mut ev = simulate_snow_to_events(&p).expect("snowfall simulation");
+    if ev.len() > n {
+        ev = ev.slice(0..n);
     }
-    ev.truncate(n);
-    ev.sort_by_key(|e| e.0);
-    let mut out = Events::with_capacity(n);
-    for (t, x, y, p) in ev {
-        out.push(x, y, t, p);
-    }
-    out
+    ev
 }
 
 fn frame() -> Frame {
