@@ -100,5 +100,10 @@ fn bench_baseline(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_stats, bench_eval, bench_baseline);
+criterion_group! {
+    name = benches;
+    // Criterion's own plots need a system font this machine may lack: numbers only.
+    config = Criterion::default().without_plots();
+    targets = bench_stats, bench_eval, bench_baseline
+}
 criterion_main!(benches);
