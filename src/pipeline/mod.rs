@@ -1,1 +1,112 @@
-//! `pipeline`: see docs/architecture.md for what this module owns.
+//! The generation pipeline: plan (sequences, samples, splits; metadata only) -> execute
+//! (rayon, one task per sample, every draw seeded by (recipe seed, sequence, sample,
+//! stage)) -> outputs (atomic samples, manifest, splits, stats). The library never prints:
+//! progress goes to a callback the CLI draws.
+
+pub mod manifest;
+pub mod plan;
+mod run;
+pub mod sample;
+pub mod sources;
+
+pub use manifest::{merge, Manifest, ShardRef};
+pub use plan::{Plan, SamplePlan, SeqDraw, SequencePlan};
+pub use run::{build_plan, finalize, generate, merge_manifests, prepare_output, Outcome, Report};
+
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum PipelineError {
+    #[error("{0}")]
+    Plan(String),
+    #[error("{0}")]
+    Stage(String),
+    #[error("{stage}: {what}")]
+    Missing { stage: &'static str, what: String },
+    #[error("{path}: {message}")]
+    Output { path: PathBuf, message: String },
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Recipe(#[from] crate::recipe::RecipeError),
+    #[error(transparent)]
+    InputIo(#[from] crate::io::IoError),
+    #[error(transparent)]
+    Calib(#[from] crate::calib::CalibError),
+    #[error(transparent)]
+    Render(#[from] crate::render::RenderError),
+    #[error(transparent)]
+    Composite(#[from] crate::composite::CompositeError),
+    #[error(transparent)]
+    Simulate(#[from] crate::simulate::SimError),
+    #[error(transparent)]
+    Dataset(#[from] crate::dataset::DatasetError),
+    #[error(transparent)]
+    Stats(#[from] crate::stats::StatsError),
+}
+
+impl PipelineError {
+    pub fn io(path: &Path, source: std::io::Error) -> Self {
+        PipelineError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+}
+
+/// How to run.
+#[derive(Debug, Clone)]
+pub struct Options {
+    pub out: PathBuf,
+    /// Worker threads (>= 1).
+    pub jobs: usize,
+    pub shard: Option<ShardRef>,
+    /// Skip finished samples whose hashes match.
+    pub resume: bool,
+    /// Overwrite an output folder that holds something else.
+    pub force: bool,
+    /// Stop scheduling new samples after the first failure.
+    pub fail_fast: bool,
+    /// Skip `stats/` at the end.
+    pub no_stats: bool,
+}
+
+/// What the pipeline reports while it runs.
+#[derive(Debug, Clone)]
+pub enum Progress {
+    /// Planned samples of this run and how many of them are already complete.
+    Started { total: usize, done: usize },
+    /// A background or snow clip being prepared.
+    Preparing(String),
+    /// One sample finished (`error` set if it failed).
+    Sample {
+        split: String,
+        sequence: String,
+        name: String,
+        error: Option<String>,
+    },
+    /// A final step (manifest, stats).
+    Finishing(String),
+}
+
+/// Write `bytes` to `path` atomically (temp name in the same folder, then rename).
+pub fn write_file_atomic(path: &Path, bytes: &[u8]) -> Result<(), PipelineError> {
+    use std::io::Write;
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    std::fs::create_dir_all(&dir).map_err(|e| PipelineError::io(&dir, e))?;
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".snowkey.")
+        .suffix(".partial")
+        .tempfile_in(&dir)
+        .map_err(|e| PipelineError::io(path, e))?;
+    tmp.write_all(bytes).map_err(|e| PipelineError::io(path, e))?;
+    tmp.persist(path).map_err(|e| PipelineError::io(path, e.error))?;
+    Ok(())
+}

@@ -155,7 +155,10 @@ pub enum SnowSource {
 pub struct SnowSimCfg {
     pub size: SensorSize,
     pub duration: Micros,
-    pub flakes_per_s: f64,
+    /// Mean number of flakes in view.
+    pub flakes: f64,
+    /// Fall speed at depth 1, px/s.
+    pub fall_speed_px_s: f64,
     pub contrast: f64,
 }
 

@@ -102,8 +102,11 @@ pub struct RawSnowSim {
     pub width: Option<S<i64>>,
     pub height: Option<S<i64>>,
     pub duration_ms: Option<S<i64>>,
-    /// Flakes per second entering the view.
-    pub flakes_per_s: Option<S<f64>>,
+    /// Mean number of flakes in view.
+    pub flakes: Option<S<f64>>,
+    /// Fall speed at depth 1, px/s.
+    pub fall_speed_px_s: Option<S<f64>>,
+    /// Contrast threshold of the simulated camera (log intensity).
     pub contrast: Option<S<f64>>,
 }
 

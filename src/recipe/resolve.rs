@@ -539,7 +539,8 @@ impl Cx<'_> {
                 Some(d) => self.count(d, "snow.simulator.duration_ms", 1)? as i64,
                 None => 2000,
             }),
-            flakes_per_s: self.positive(&s.flakes_per_s, "snow.simulator.flakes_per_s", 400.0)?,
+            flakes: self.positive(&s.flakes, "snow.simulator.flakes", 150.0)?,
+            fall_speed_px_s: self.positive(&s.fall_speed_px_s, "snow.simulator.fall_speed_px_s", 450.0)?,
             contrast: self.positive(&s.contrast, "snow.simulator.contrast", 0.2)?,
         })
     }

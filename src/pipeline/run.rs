@@ -1,0 +1,409 @@
+//! Execution: claim the output folder, skip finished samples (resume), run the rest on a
+//! rayon pool, write the manifest, the splits and the stats.
+
+use super::manifest::{FailureEntry, InputEntry, Manifest, SampleEntry};
+use super::plan::{self, Plan, SequencePlan};
+use super::sample::{SampleHashes, SampleJob};
+use super::sources::Sources;
+use super::{write_file_atomic, Options, PipelineError, Progress};
+use crate::dataset::{evsnow, sha256_file, SampleMeta};
+use crate::recipe::{BackgroundKind, ClipKind, DepthCfg, Layout, Recipe};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Result of one sample.
+#[derive(Debug, Clone)]
+pub enum Outcome {
+    Done(SampleEntry),
+    Skipped(SampleEntry),
+    Failed(FailureEntry),
+}
+
+/// Summary of a run.
+#[derive(Debug, Clone)]
+pub struct Report {
+    pub planned: usize,
+    pub generated: usize,
+    pub skipped: usize,
+    pub failures: Vec<FailureEntry>,
+    pub manifest: PathBuf,
+    pub stats: Option<PathBuf>,
+}
+
+/// Identity of the dataset in an output folder (`.snowkey/dataset.json`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+struct Identity {
+    recipe_hash: String,
+    recipe_name: String,
+}
+
+const STATE: &str = ".snowkey";
+
+fn identity_of(out: &Path) -> Option<Identity> {
+    let p = out.join(STATE).join("dataset.json");
+    if let Ok(b) = std::fs::read(&p) {
+        return serde_json::from_slice(&b).ok();
+    }
+    let m = Manifest::read(&out.join("manifest.json")).ok()?;
+    Some(Identity {
+        recipe_hash: m.recipe_hash,
+        recipe_name: m.recipe_name,
+    })
+}
+
+/// Check (and with `--force`, clear) the output folder, then mark it as this recipe's.
+/// Errors before any work when the folder holds something else.
+pub fn prepare_output(recipe: &Recipe, opts: &Options) -> Result<(), PipelineError> {
+    if check_output(recipe, opts)? {
+        clear_dataset(&opts.out)?;
+    }
+    claim_output(recipe, opts)
+}
+
+/// Whether the output folder may be used; `Ok(true)`: it must be cleared first (--force).
+pub fn check_output(recipe: &Recipe, opts: &Options) -> Result<bool, PipelineError> {
+    let out = &opts.out;
+    let non_empty = std::fs::read_dir(out).map(|mut d| d.next().is_some()).unwrap_or(false);
+    if non_empty {
+        match identity_of(out) {
+            Some(id) if id.recipe_hash == recipe.hash => {}
+            Some(id) if !opts.force => {
+                return Err(PipelineError::Output {
+                    path: out.clone(),
+                    message: format!(
+                        "holds a dataset of another recipe (`{}`, sha256 {}); choose another --out or pass --force to replace it",
+                        id.recipe_name,
+                        &id.recipe_hash[..12.min(id.recipe_hash.len())]
+                    ),
+                })
+            }
+            None if !opts.force => {
+                return Err(PipelineError::Output {
+                    path: out.clone(),
+                    message: "exists, is not empty and holds no snowkey dataset; choose another --out or pass --force".into(),
+                })
+            }
+            Some(_) | None => return Ok(true),
+        }
+    }
+    Ok(false)
+}
+
+fn claim_output(recipe: &Recipe, opts: &Options) -> Result<(), PipelineError> {
+    let out = &opts.out;
+    let st = out.join(STATE);
+    std::fs::create_dir_all(&st).map_err(|e| PipelineError::io(&st, e))?;
+    let id = Identity {
+        recipe_hash: recipe.hash.clone(),
+        recipe_name: recipe.name.clone(),
+    };
+    let bytes = serde_json::to_vec_pretty(&id).map_err(|e| PipelineError::Stage(e.to_string()))?;
+    write_file_atomic(&st.join("dataset.json"), &bytes)?;
+    write_file_atomic(&out.join("recipe.toml"), recipe.text.as_bytes())?;
+    let resolved = serde_json::to_vec_pretty(recipe).map_err(|e| PipelineError::Stage(e.to_string()))?;
+    write_file_atomic(&st.join("recipe.resolved.json"), &resolved)
+}
+
+/// `--force`: remove what a previous dataset left (its split folders and root files).
+fn clear_dataset(out: &Path) -> Result<(), PipelineError> {
+    let rd = std::fs::read_dir(out).map_err(|e| PipelineError::io(out, e))?;
+    for e in rd.flatten() {
+        let p = e.path();
+        let name = e.file_name().to_string_lossy().into_owned();
+        let ours = name == STATE
+            || name == "stats"
+            || name == "splits"
+            || name == "recipe.toml"
+            || name.starts_with("manifest")
+            || (p.is_dir() && looks_like_split(&p));
+        if ours {
+            let r = if p.is_dir() { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
+            r.map_err(|e| PipelineError::io(&p, e))?;
+        }
+    }
+    Ok(())
+}
+
+fn looks_like_split(p: &Path) -> bool {
+    std::fs::read_dir(p)
+        .map(|d| d.flatten().any(|s| s.path().join("meta").is_dir() || s.path().join("images").is_dir()))
+        .unwrap_or(false)
+}
+
+/// Build the plan (metadata only).
+pub fn build_plan(sources: &Sources) -> Result<Plan, PipelineError> {
+    plan::build(sources.recipe, &|_split, bg| sources.timing(bg))
+}
+
+fn seq_dir(out: &Path, s: &SequencePlan) -> PathBuf {
+    out.join(&s.split).join(&s.name)
+}
+
+/// A finished sample: its meta exists, is of this recipe, and every hash matches.
+fn finished(dir: &Path, name: &str, recipe_hash: &str) -> Option<SampleHashes> {
+    let mp = dir.join(evsnow::meta(name));
+    let bytes = std::fs::read(&mp).ok()?;
+    let meta: SampleMeta = serde_json::from_slice(&bytes).ok()?;
+    if meta.recipe_hash != recipe_hash {
+        return None;
+    }
+    for (rel, h) in &meta.hashes {
+        if sha256_file(&dir.join(rel)).ok()? != *h {
+            return None;
+        }
+    }
+    let mut all = meta.hashes.clone();
+    all.insert(evsnow::meta(name), crate::dataset::sample::sha256_bytes(&bytes));
+    Some(all)
+}
+
+/// Remove the files of a sample that has no meta (left by a killed run).
+fn sweep_partial(dir: &Path, name: &str) {
+    if dir.join(evsnow::meta(name)).is_file() {
+        return;
+    }
+    for rel in [
+        evsnow::masked(name),
+        evsnow::gt(name),
+        evsnow::mask(name),
+        evsnow::haze(name),
+        evsnow::events(name),
+        evsnow::voxel(name),
+        evsnow::depth(name),
+    ] {
+        let _ = std::fs::remove_file(dir.join(rel));
+    }
+}
+
+fn env_usize(k: &str) -> Option<usize> {
+    std::env::var(k).ok().and_then(|v| v.parse().ok())
+}
+
+/// Run the samples of this shard. Failure injection for tests: `SNOWKEY_CRASH_AT=k` aborts
+/// the process in the middle of committing the k-th sample of the shard (as a kill
+/// would); `SNOWKEY_FAIL_SAMPLE=<sequence>/<name>` makes that sample fail.
+pub fn generate(recipe: &Recipe, opts: &Options, progress: &(dyn Fn(Progress) + Sync)) -> Result<Report, PipelineError> {
+    if recipe.layout == Layout::Dsec {
+        return Err(PipelineError::Missing {
+            stage: "output",
+            what: "the DSEC-like output layout is not in this build yet (use layout = \"evsnow\")".into(),
+        });
+    }
+    let clear = check_output(recipe, opts)?;
+    let sources = Sources::new(recipe, &opts.out);
+    let plan = build_plan(&sources)?;
+    if clear {
+        clear_dataset(&opts.out)?;
+    }
+    claim_output(recipe, opts)?;
+    let (si, sn) = opts.shard.map(|s| (s.index, s.count)).unwrap_or((0, 1));
+    let seqs = plan.shard(si, sn);
+    let tasks: Vec<(&SequencePlan, usize)> = seqs.iter().flat_map(|s| (0..s.samples.len()).map(move |j| (*s, j))).collect();
+    let tag = format!("shard-{si}-of-{sn}");
+    let work = opts.out.join(STATE).join("tmp").join(&tag);
+    let _ = std::fs::remove_dir_all(&work);
+    let mut done0 = 0;
+    let mut pre: Vec<Option<SampleHashes>> = Vec::with_capacity(tasks.len());
+    for (s, j) in &tasks {
+        let dir = seq_dir(&opts.out, s);
+        let name = &s.samples[*j].name;
+        sweep_partial(&dir, name);
+        let f = if opts.resume { finished(&dir, name, &recipe.hash) } else { None };
+        done0 += f.is_some() as usize;
+        pre.push(f);
+    }
+    progress(Progress::Started { total: tasks.len(), done: done0 });
+    let crash_at = env_usize("SNOWKEY_CRASH_AT");
+    let fail = std::env::var("SNOWKEY_FAIL_SAMPLE").ok();
+    let stop = AtomicBool::new(false);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.jobs.max(1))
+        .build()
+        .map_err(|e| PipelineError::Stage(format!("thread pool: {e}")))?;
+    let outcomes: Vec<Outcome> = pool.install(|| {
+        tasks
+            .par_iter()
+            .zip(pre.into_par_iter())
+            .enumerate()
+            .map(|(k, ((s, j), pre))| {
+                let sp = &s.samples[*j];
+                let entry = |hashes| SampleEntry {
+                    split: s.split.clone(),
+                    sequence: s.name.clone(),
+                    name: sp.name.clone(),
+                    hashes,
+                };
+                if let Some(h) = pre {
+                    return Outcome::Skipped(entry(h));
+                }
+                let r = if stop.load(Ordering::Relaxed) {
+                    Err(PipelineError::Stage("not run: an earlier sample failed (--fail-fast)".into()))
+                } else if fail.as_deref() == Some(&format!("{}/{}", s.name, sp.name)) {
+                    Err(PipelineError::Stage("injected failure (SNOWKEY_FAIL_SAMPLE)".into()))
+                } else {
+                    let job = SampleJob { sources: &sources, seq: s, sample: sp };
+                    job.run(&work, &seq_dir(&opts.out, s), (crash_at == Some(k)).then_some(3))
+                };
+                let out = match r {
+                    Ok(h) => Outcome::Done(entry(h)),
+                    Err(e) => {
+                        if opts.fail_fast {
+                            stop.store(true, Ordering::Relaxed);
+                        }
+                        Outcome::Failed(FailureEntry {
+                            split: s.split.clone(),
+                            sequence: s.name.clone(),
+                            name: sp.name.clone(),
+                            error: e.to_string(),
+                        })
+                    }
+                };
+                progress(Progress::Sample {
+                    split: s.split.clone(),
+                    sequence: s.name.clone(),
+                    name: sp.name.clone(),
+                    error: match &out {
+                        Outcome::Failed(f) => Some(f.error.clone()),
+                        _ => None,
+                    },
+                });
+                out
+            })
+            .collect()
+    });
+    let _ = std::fs::remove_dir_all(&work);
+    let mut manifest = Manifest {
+        snowkey_version: crate::VERSION.to_string(),
+        recipe_hash: recipe.hash.clone(),
+        recipe_name: recipe.name.clone(),
+        layout: "evsnow".into(),
+        shard: opts.shard,
+        inputs: input_entries(&sources, &seqs)?,
+        samples: Vec::new(),
+        failures: Vec::new(),
+    };
+    let (mut generated, mut skipped) = (0, 0);
+    for o in outcomes {
+        match o {
+            Outcome::Done(e) => {
+                generated += 1;
+                manifest.samples.push(e)
+            }
+            Outcome::Skipped(e) => {
+                skipped += 1;
+                manifest.samples.push(e)
+            }
+            Outcome::Failed(f) => manifest.failures.push(f),
+        }
+    }
+    manifest.normalise();
+    let failures = manifest.failures.clone();
+    let (mpath, stats) = if opts.shard.is_some() {
+        progress(Progress::Finishing("shard manifest".into()));
+        (manifest.write(&opts.out)?, None)
+    } else {
+        finalize(recipe, &opts.out, &manifest, !opts.no_stats, progress)?
+    };
+    Ok(Report {
+        planned: tasks.len(),
+        generated,
+        skipped,
+        failures,
+        manifest: mpath,
+        stats,
+    })
+}
+
+/// Inputs the shard's samples read, with sizes and sha256 (generated scenes excluded).
+fn input_entries(sources: &Sources, seqs: &[&SequencePlan]) -> Result<Vec<InputEntry>, PipelineError> {
+    let mut files: BTreeSet<PathBuf> = BTreeSet::new();
+    for s in seqs {
+        if let BackgroundKind::Dsec { dir } = &s.background.kind {
+            for rel in [
+                "events/left/events.h5",
+                "events/left/rectify_map.h5",
+                "images/timestamps.txt",
+                "images/left/exposure_timestamps.txt",
+                "calibration/cam_to_cam.yaml",
+            ] {
+                files.insert(dir.join(rel));
+            }
+            for sp in &s.samples {
+                files.insert(dir.join(format!("images/left/rectified/{:06}.png", sp.frame_index)));
+            }
+        }
+        if let ClipKind::Recording { path, .. } = &s.snow.kind {
+            files.insert(path.clone());
+        }
+    }
+    if let DepthCfg::Onnx { model, .. } = &sources.recipe.depth {
+        files.insert(model.clone());
+    }
+    files
+        .into_par_iter()
+        .map(|p| {
+            let size = std::fs::metadata(&p).map_err(|e| PipelineError::io(&p, e))?.len();
+            Ok(InputEntry {
+                path: sources.display_path(&p),
+                size,
+                sha256: sha256_file(&p)?,
+            })
+        })
+        .collect()
+}
+
+/// Root outputs of a complete dataset: `manifest.json`, `splits/<split>.txt`, `stats/`.
+pub fn finalize(
+    recipe: &Recipe,
+    out: &Path,
+    manifest: &Manifest,
+    with_stats: bool,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<(PathBuf, Option<PathBuf>), PipelineError> {
+    progress(Progress::Finishing("manifest".into()));
+    let mpath = manifest.write(out)?;
+    let mut per: BTreeMap<&str, BTreeSet<&str>> = BTreeMap::new();
+    for sp in &recipe.splits {
+        per.entry(&sp.name).or_default();
+    }
+    for s in &manifest.samples {
+        per.entry(&s.split).or_default().insert(&s.sequence);
+    }
+    for (split, seqs) in per {
+        let mut text = String::new();
+        for s in seqs {
+            text.push_str(s);
+            text.push('\n');
+        }
+        write_file_atomic(&out.join("splits").join(format!("{split}.txt")), text.as_bytes())?;
+    }
+    if !with_stats || manifest.samples.is_empty() {
+        return Ok((mpath, None));
+    }
+    progress(Progress::Finishing("stats".into()));
+    let stats = crate::stats::compute(out)?;
+    let dir = out.join("stats");
+    crate::stats::write_report(&stats, &dir)?;
+    Ok((mpath, Some(dir)))
+}
+
+/// `generate --merge-manifests`: union the shard manifests in `out`, then write the root
+/// outputs as a single run would have.
+pub fn merge_manifests(
+    recipe: &Recipe,
+    out: &Path,
+    with_stats: bool,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<(PathBuf, Option<PathBuf>), PipelineError> {
+    let m = super::manifest::merge(out)?;
+    if m.recipe_hash != recipe.hash {
+        return Err(PipelineError::Output {
+            path: out.to_path_buf(),
+            message: format!("shard manifests are of another recipe (sha256 {})", m.recipe_hash),
+        });
+    }
+    finalize(recipe, out, &m, with_stats, progress)
+}

@@ -1,0 +1,326 @@
+//! One sample, end to end: background events of the window (+ margin) rectified, the frame
+//! warped into camRect0, depth -> haze, snow placed, matte + snowy image, composite ->
+//! merged events + voxel, then every file staged and committed atomically.
+
+use super::plan::{SamplePlan, SequencePlan};
+use super::sources::{BackgroundData, ClipEvents, Sources as InputSources};
+use super::PipelineError;
+use crate::composite::{self, CompositeParams, Frame, ThinningKey, LABEL_BACKGROUND};
+use crate::dataset::meta::*;
+use crate::dataset::{evsnow, evsnow_voxel, npy, SampleStage};
+use crate::events::{Events, Micros, SensorSize};
+use crate::io::images::{self, Rgb};
+use crate::recipe::{DepthCfg, Recipe};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// What a finished sample leaves: the hashes of its files (meta included).
+pub type SampleHashes = BTreeMap<String, String>;
+
+/// Images and events of a sample before they are written.
+struct Rendered {
+    gt: Rgb,
+    hazy: Rgb,
+    snowy: Rgb,
+    mask: Vec<u8>,
+    depth: Vec<f32>,
+    events: Events,
+    labels: Vec<u8>,
+    counts: CountsMeta,
+    occluded_fraction: f64,
+    snow_refs: Vec<SnowRef>,
+}
+
+pub struct SampleJob<'a> {
+    pub sources: &'a InputSources<'a>,
+    pub seq: &'a SequencePlan,
+    pub sample: &'a SamplePlan,
+}
+
+impl SampleJob<'_> {
+    fn recipe(&self) -> &Recipe {
+        self.sources.recipe
+    }
+
+    /// Range of output time processed for this sample: `[min(W0,t0) - L, max(W1,t1) + L]`.
+    fn range(&self) -> (Micros, Micros) {
+        let l = self.recipe().composite.margin();
+        let s = self.sample;
+        (s.window.0.min(s.exposure.0) - l, s.window.1.max(s.exposure.1) + l)
+    }
+
+    fn frame(&self, bg: &BackgroundData, size: SensorSize) -> Result<Rgb, PipelineError> {
+        let path = bg.seq.frames.get(self.sample.frame_index).ok_or_else(|| {
+            PipelineError::Stage(format!(
+                "{}: frame {} is missing",
+                bg.seq.root.display(),
+                self.sample.frame_index
+            ))
+        })?;
+        let img = images::read_rgb(path)?;
+        let h = crate::calib::event_view_homography(&bg.calib)?;
+        Ok(crate::calib::warp_to_event_view(
+            &img,
+            &h,
+            (size.width as usize, size.height as usize),
+        ))
+    }
+
+    fn depth(&self, bg: &BackgroundData, size: SensorSize) -> Result<Vec<f32>, PipelineError> {
+        let dims = (size.width as usize, size.height as usize);
+        match &self.recipe().depth {
+            DepthCfg::Known => {
+                let p = bg
+                    .seq
+                    .root
+                    .join(format!("depth/event/{:06}.exr", self.sample.frame_index));
+                let m = images::read_exr_z(&p)?;
+                images::expect_dims(&p, (m.width, m.height), dims)?;
+                let kind = crate::render::DepthKind::Metric {
+                    z_far_m: self.recipe().params.z_far_m,
+                };
+                crate::render::normalised_depth(&m.data, dims, kind)
+                    .map_err(|e| PipelineError::Render(e.in_file(&p)))
+            }
+            other => Err(PipelineError::Missing {
+                stage: "depth",
+                what: format!(
+                    "depth source `{}` needs the depth module, not in this build",
+                    other.name()
+                ),
+            }),
+        }
+    }
+
+    fn render(&self) -> Result<Rendered, PipelineError> {
+        let recipe = self.recipe();
+        let d = &self.seq.draw;
+        let bg = self.sources.background(&self.seq.background)?;
+        let size = bg.rectify.size;
+        let (a, b) = self.range();
+        // Background events of the range, rectified into camRect0.
+        let file = bg.seq.open_events()?;
+        let raw = file.read_window(a, b + Micros(1))?;
+        let (bg_ev, bg_outside) = crate::io::dsec::rectify(&raw, &bg.rectify);
+        // Frame side.
+        let gt = self.frame(&bg, size)?;
+        let depth = self.depth(&bg, size)?;
+        let hazy = crate::render::haze(&gt, &depth, d.haze_a, d.haze_beta)?;
+        let l_haze = hazy.luminance();
+        let light = crate::render::SnowLight {
+            a_amb: d.a_amb,
+            a_loc: d.a_loc,
+            light_sigma_px: recipe.params.light_sigma_px,
+        };
+        let bright = crate::render::brightness(&l_haze, d.haze_a, &light)?;
+        // Snow.
+        let clip = self.sources.clip(&self.seq.snow)?;
+        let (snow, snow_refs, snow_outside) = place_snow(self, &clip, size, (a, b))?;
+        let params = self.composite_params();
+        let (t0, t1) = self.sample.exposure;
+        let matte = crate::render::coverage_matte(&snow, size, t0, t1, params.presence())?;
+        let cov = matte.coverage();
+        let blend = recipe.params.blend.parse().map_err(PipelineError::Stage)?;
+        let snowy = crate::render::snowy(&hazy, &cov, &bright, d.alpha, blend)?;
+        let mask = matte.mask(recipe.composite.mask_threshold);
+        let frame = Frame {
+            size,
+            luminance: l_haze.data.clone(),
+            brightness: bright.data.clone(),
+            keep_probability: recipe
+                .composite
+                .haze_thinning
+                .then(|| keep_probability(&gt, &depth, d.haze_a, d.haze_beta)),
+        };
+        let merged = composite::composite(&bg_ev, &snow, &frame, &params)?;
+        let (w0, w1) = self.sample.window;
+        let r = merged.events.window_range(w0, w1);
+        let events = merged.events.slice(r.clone());
+        let labels = merged.labels[r].to_vec();
+        let in_win = |e: &Events| e.window_range(w0, w1).len() as u64;
+        let bg_kept = labels.iter().filter(|&&l| l == LABEL_BACKGROUND).count() as u64;
+        let snow_kept = labels.len() as u64 - bg_kept;
+        let counts = CountsMeta {
+            background_kept: bg_kept,
+            background_dropped: in_win(&bg_ev).saturating_sub(bg_kept),
+            snow_kept,
+            snow_dropped: in_win(&snow).saturating_sub(snow_kept),
+            background_outside: bg_outside,
+            snow_outside,
+        };
+        Ok(Rendered {
+            occluded_fraction: matte.occluded_fraction(recipe.composite.mask_threshold),
+            gt,
+            hazy,
+            snowy,
+            mask,
+            depth,
+            events,
+            labels,
+            counts,
+            snow_refs,
+        })
+    }
+
+    fn composite_params(&self) -> CompositeParams {
+        let c = &self.recipe().composite;
+        CompositeParams {
+            contrast: c.contrast,
+            overlap_window_us: c.overlap_window.0,
+            max_occlusion_us: c.max_occlusion.0,
+            alpha: self.seq.draw.alpha,
+            blend: if self.recipe().params.blend == "additive" {
+                composite::Blend::Additive
+            } else {
+                composite::Blend::Over
+            },
+            polarity: if c.polarity == "physical" {
+                composite::Polarity::Physical
+            } else {
+                composite::Polarity::Recorded
+            },
+            refractory_us: c.refractory.0,
+            thinning: c.haze_thinning.then(|| {
+                ThinningKey::new(self.recipe().seed, &self.seq.name, &self.sample.name)
+            }),
+        }
+    }
+
+    /// Render, stage every file, commit (meta last). Returns the hashes (meta included).
+    pub fn run(&self, work: &Path, seq_dir: &Path, crash_after: Option<usize>) -> Result<SampleHashes, PipelineError> {
+        let r = self.render()?;
+        let name = &self.sample.name;
+        let mut st = SampleStage::new(work)?;
+        let size = SensorSize::new(r.gt.width as u16, r.gt.height as u16);
+        images::write_rgb8(&st.path(&evsnow::masked(name))?, &r.snowy)?;
+        images::write_rgb8(&st.path(&evsnow::gt(name))?, &r.gt)?;
+        images::write_grey8_raw(&st.path(&evsnow::mask(name))?, r.gt.width, r.gt.height, &r.mask)?;
+        images::write_rgb8(&st.path(&evsnow::haze(name))?, &r.hazy)?;
+        images::write_exr_z(&st.path(&evsnow::depth(name))?, r.gt.width, r.gt.height, &r.depth)?;
+        crate::io::evsnow_h5::write_evsnow_h5(&st.path(&evsnow::events(name))?, &r.events, Some(&r.labels))?;
+        let vox = evsnow_voxel(&r.events, size);
+        let vp = st.path(&evsnow::voxel(name))?;
+        let shape = [size.height as usize, size.width as usize, crate::dataset::voxel::BINS];
+        std::fs::write(&vp, npy::npy_f32_bytes(&shape, &vox))
+            .map_err(|e| PipelineError::Dataset(crate::dataset::DatasetError::io(&vp, e)))?;
+        let hashes = st.hashes()?;
+        let meta = self.meta(&r, hashes.clone())?;
+        let bytes = serde_json::to_vec_pretty(&meta).map_err(|e| PipelineError::Stage(e.to_string()))?;
+        let meta_rel = evsnow::meta(name);
+        st.commit(seq_dir, &meta_rel, &bytes, crash_after)?;
+        let mut all = hashes;
+        all.insert(meta_rel, crate::dataset::sample::sha256_bytes(&bytes));
+        Ok(all)
+    }
+
+    fn meta(&self, r: &Rendered, hashes: BTreeMap<String, String>) -> Result<SampleMeta, PipelineError> {
+        let recipe = self.recipe();
+        let d = &self.seq.draw;
+        let s = self.sample;
+        let c = &recipe.composite;
+        let (a, b) = self.range();
+        let bgdir = self.sources.background_dir(&self.seq.background);
+        let snowy = to_rgb_image(&r.snowy);
+        let gt = to_rgb_image(&r.gt);
+        let conv = crate::eval::Conventions::Evsnow;
+        let psnr = crate::eval::psnr::psnr(&snowy, &gt, conv).map_err(|e| PipelineError::Stage(e.to_string()))?;
+        let ssim = crate::eval::ssim::ssim(&snowy, &gt, conv).map_err(|e| PipelineError::Stage(e.to_string()))?;
+        let j0 = d.jitter.first().copied().unwrap_or([0.0, 1.0, 0.0, 0.0]);
+        Ok(SampleMeta {
+            snowkey_version: crate::VERSION.to_string(),
+            recipe_hash: recipe.hash.clone(),
+            split: self.seq.split.clone(),
+            sequence: self.seq.name.clone(),
+            name: s.name.clone(),
+            seed_path: SeedPath {
+                recipe_seed: recipe.seed,
+                sequence: self.seq.name.clone(),
+                sample: s.name.clone(),
+            },
+            sources: Sources {
+                background: BackgroundRef {
+                    path: self.sources.display_path(&bgdir.join("events/left/events.h5")),
+                    t0: a.0,
+                    t1: b.0,
+                },
+                snow: r.snow_refs.clone(),
+            },
+            window: Span { t0: s.window.0 .0, t1: s.window.1 .0 },
+            exposure: Span { t0: s.exposure.0 .0, t1: s.exposure.1 .0 },
+            frame: FrameRef {
+                index: s.frame_index,
+                t: s.frame_t.0,
+                path: self.sources.display_path(&bgdir.join(format!("images/left/rectified/{:06}.png", s.frame_index))),
+            },
+            haze: HazeMeta {
+                a: d.haze_a,
+                beta: d.haze_beta,
+                z_far_m: recipe.params.z_far_m,
+                depth_source: recipe.depth.name().to_string(),
+            },
+            snow: SnowMeta {
+                speed: d.speed,
+                density: d.density,
+                flip: d.flip,
+                alpha: d.alpha,
+                blend: recipe.params.blend.clone(),
+                a_amb: d.a_amb,
+                a_loc: d.a_loc,
+                light_sigma_px: recipe.params.light_sigma_px,
+                rotation_deg: j0[0],
+                scale: j0[1],
+                translate_px: [j0[2], j0[3]],
+                clip: self.seq.snow.name.clone(),
+            },
+            lighting: d.lighting.clone(),
+            composite: CompositeMeta {
+                contrast: c.contrast,
+                overlap_window_us: c.overlap_window.0,
+                max_occlusion_us: c.max_occlusion.0,
+                polarity: c.polarity.clone(),
+                haze_thinning: c.haze_thinning,
+                refractory_us: c.refractory.0,
+                mask_threshold: c.mask_threshold,
+            },
+            counts: r.counts,
+            occluded_fraction: r.occluded_fraction,
+            metrics: Metrics { psnr, ssim: Some(ssim) },
+            hashes,
+        })
+    }
+}
+
+fn keep_probability(j: &Rgb, d: &[f32], a: f64, beta: f64) -> Vec<f64> {
+    let l = j.luminance();
+    l.data
+        .iter()
+        .zip(d)
+        .map(|(&jv, &dv)| {
+            composite::rules::thinning_keep_probability(jv, crate::render::transmission(dv as f64, beta), a)
+        })
+        .collect()
+}
+
+pub fn to_rgb_image(img: &Rgb) -> image::RgbImage {
+    let (w, h) = img.dims();
+    let mut out = image::RgbImage::new(w as u32, h as u32);
+    for (i, px) in out.pixels_mut().enumerate() {
+        *px = image::Rgb([0, 1, 2].map(|c| images::to_u8(img.planes[c][i])));
+    }
+    out
+}
+
+/// Snow of the sample's range through the per-sequence augmentation (time map, flip,
+/// density layers, placement into the target frame).
+fn place_snow(
+    job: &SampleJob,
+    clip: &ClipEvents,
+    _size: SensorSize,
+    _range: (Micros, Micros),
+) -> Result<(Events, Vec<SnowRef>, u64), PipelineError> {
+    let _ = (job, clip);
+    Err(PipelineError::Missing {
+        stage: "augment",
+        what: "snow augmentation and placement (augment::SnowAugment) is not in this build".into(),
+    })
+}

@@ -1,0 +1,197 @@
+//! Inputs of the execution: background folders (DSEC or generated synthetic scenes), their
+//! rectify maps and calibration (cached per background), and snow clips (recordings or
+//! simulated snowfall, cached per clip). Caches are filled once, whoever asks first; their
+//! content does not depend on the order of requests.
+
+use super::plan::BackgroundTiming;
+use super::PipelineError;
+use crate::calib::CamToCam;
+use crate::events::{Events, Micros, SensorSize};
+use crate::io::dsec::{DsecSequence, RectifyMap};
+use crate::recipe::{seed, Background, BackgroundKind, ClipKind, Recipe, SnowClip, SnowSource};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, OnceLock};
+
+/// A snow clip in memory, in its own sensor frame and source time.
+#[derive(Debug)]
+pub struct ClipEvents {
+    pub events: Events,
+    pub size: SensorSize,
+    /// First and last usable source µs (the clip's range).
+    pub start: Micros,
+    pub end: Micros,
+    /// Path for the metadata (`sim:<name>` for simulated clips).
+    pub label: String,
+}
+
+/// What a sample needs of its background, loaded once per background.
+pub struct BackgroundData {
+    pub seq: DsecSequence,
+    pub rectify: RectifyMap,
+    pub calib: CamToCam,
+}
+
+type Slot<T> = Arc<OnceLock<Result<Arc<T>, String>>>;
+
+/// Shared, lazily filled caches of one run.
+pub struct Sources<'a> {
+    pub recipe: &'a Recipe,
+    pub out: PathBuf,
+    clips: Mutex<HashMap<String, Slot<ClipEvents>>>,
+    backgrounds: Mutex<HashMap<String, Slot<BackgroundData>>>,
+}
+
+fn slot<T>(m: &Mutex<HashMap<String, Slot<T>>>, key: &str) -> Slot<T> {
+    let mut g = m.lock().unwrap_or_else(|e| e.into_inner());
+    g.entry(key.to_string()).or_default().clone()
+}
+
+impl<'a> Sources<'a> {
+    pub fn new(recipe: &'a Recipe, out: &Path) -> Self {
+        Self {
+            recipe,
+            out: out.to_path_buf(),
+            clips: Mutex::default(),
+            backgrounds: Mutex::default(),
+        }
+    }
+
+    /// Folder of a background in DSEC layout.
+    pub fn background_dir(&self, bg: &Background) -> PathBuf {
+        match &bg.kind {
+            BackgroundKind::Dsec { dir } => dir.clone(),
+            BackgroundKind::Synthetic { .. } => self.scene_cache().join(&bg.name),
+        }
+    }
+
+    pub fn scene_cache(&self) -> PathBuf {
+        match &self.recipe.background {
+            crate::recipe::BackgroundSource::Synthetic(s) => {
+                s.cache.clone().unwrap_or_else(|| self.out.join(".snowkey/scenes"))
+            }
+            _ => self.out.join(".snowkey/scenes"),
+        }
+    }
+
+    /// Make sure a synthetic scene exists (generating it if needed); no-op for DSEC.
+    pub fn prepare(&self, bg: &Background) -> Result<(), PipelineError> {
+        match &bg.kind {
+            BackgroundKind::Dsec { .. } => Ok(()),
+            BackgroundKind::Synthetic { .. } => {
+                let dir = self.background_dir(bg);
+                if dir.join(".complete").is_file() {
+                    return Ok(());
+                }
+                Err(PipelineError::Missing {
+                    stage: "synthetic background",
+                    what: format!(
+                        "{}: the driving-scene generator (`snowkey simulate scene`) is not in this build",
+                        dir.display()
+                    ),
+                })
+            }
+        }
+    }
+
+    pub fn timing(&self, bg: &Background) -> Result<BackgroundTiming, PipelineError> {
+        self.prepare(bg)?;
+        let seq = DsecSequence::open(self.background_dir(bg))?;
+        Ok(BackgroundTiming {
+            frame_t: seq.frame_timestamps.clone(),
+            exposures: seq.exposures.iter().map(|e| (e.start, e.end)).collect(),
+        })
+    }
+
+    pub fn background(&self, bg: &Background) -> Result<Arc<BackgroundData>, PipelineError> {
+        let s = slot(&self.backgrounds, &bg.name);
+        let r = s.get_or_init(|| self.load_background(bg).map(Arc::new).map_err(|e| e.to_string()));
+        r.clone().map_err(PipelineError::Stage)
+    }
+
+    fn load_background(&self, bg: &Background) -> Result<BackgroundData, PipelineError> {
+        let seq = DsecSequence::open(self.background_dir(bg))?;
+        let rectify = seq.read_rectify_map()?;
+        let cal = seq.calibration_path.clone().ok_or_else(|| PipelineError::Missing {
+            stage: "background",
+            what: format!("{}: calibration/cam_to_cam.yaml", seq.root.display()),
+        })?;
+        let calib = CamToCam::from_file(&cal)?;
+        Ok(BackgroundData { seq, rectify, calib })
+    }
+
+    pub fn clip(&self, clip: &SnowClip) -> Result<Arc<ClipEvents>, PipelineError> {
+        let s = slot(&self.clips, &clip.name);
+        let r = s.get_or_init(|| self.load_clip(clip).map(Arc::new).map_err(|e| e.to_string()));
+        r.clone().map_err(PipelineError::Stage)
+    }
+
+    fn load_clip(&self, clip: &SnowClip) -> Result<ClipEvents, PipelineError> {
+        match (&clip.kind, &self.recipe.snow) {
+            (ClipKind::Simulated { .. }, SnowSource::Simulated(cfg)) => {
+                let mut p = crate::simulate::SnowParams {
+                    size: cfg.size,
+                    duration: cfg.duration,
+                    seed: seed::derive(self.recipe.seed, &clip.name, seed::SEQUENCE_LEVEL, "snowfall"),
+                    density: cfg.flakes,
+                    speed: cfg.fall_speed_px_s,
+                    ..Default::default()
+                };
+                p.camera.contrast_on = cfg.contrast as f32;
+                p.camera.contrast_off = cfg.contrast as f32;
+                let events = crate::simulate::simulate_snow_to_events(&p)?;
+                Ok(ClipEvents {
+                    events,
+                    size: cfg.size,
+                    start: p.start,
+                    end: p.start + p.duration,
+                    label: format!("sim:{}", clip.name),
+                })
+            }
+            (ClipKind::Recording { path, start, end, size }, _) => {
+                let opts = crate::io::OpenOptions {
+                    size: *size,
+                    ..Default::default()
+                };
+                let (mut events, found) = crate::io::read_all(path, &opts)?;
+                let size = size.or(found).ok_or_else(|| PipelineError::Missing {
+                    stage: "snow",
+                    what: format!("{}: sensor size unknown (give width/height in the recipe clip)", path.display()),
+                })?;
+                let first = events.first_t().unwrap_or_default();
+                let last = events.last_t().unwrap_or_default();
+                let a = start.map(|s| first + s).unwrap_or(first);
+                let b = end.map(|e| first + e).unwrap_or(last + Micros(1));
+                events = events.window(a, b);
+                Ok(ClipEvents {
+                    events,
+                    size,
+                    start: a,
+                    end: b,
+                    label: path.display().to_string(),
+                })
+            }
+            (ClipKind::Simulated { .. }, _) => Err(PipelineError::Plan(format!(
+                "clip `{}` is simulated but the recipe's snow source is recordings",
+                clip.name
+            ))),
+        }
+    }
+}
+
+impl Sources<'_> {
+    /// A path as written into meta and manifests: `$OUT/...` under the output folder,
+    /// relative to the recipe's folder under it, else as it is. Never depends on where the
+    /// output folder is.
+    pub fn display_path(&self, p: &Path) -> String {
+        if let Ok(r) = p.strip_prefix(&self.out) {
+            return format!("$OUT/{}", r.display());
+        }
+        if let Some(d) = self.recipe.path.parent() {
+            if let Ok(r) = p.strip_prefix(d) {
+                return r.display().to_string();
+            }
+        }
+        p.display().to_string()
+    }
+}
