@@ -49,13 +49,21 @@ pub struct Args {
 }
 
 fn default_jobs() -> usize {
-    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
 }
 
 fn parse_shard(s: &str) -> Result<ShardRef, String> {
     let (i, n) = s.split_once('/').ok_or("use I/N, e.g. 0/4")?;
-    let index: usize = i.trim().parse().map_err(|_| format!("`{i}` is not a shard index"))?;
-    let count: usize = n.trim().parse().map_err(|_| format!("`{n}` is not a shard count"))?;
+    let index: usize = i
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{i}` is not a shard index"))?;
+    let count: usize = n
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{n}` is not a shard count"))?;
     if count == 0 || index >= count {
         return Err(format!("shard {index}/{count}: need 0 <= I < N"));
     }
@@ -76,12 +84,20 @@ impl Drawer {
         let bar = std::io::stderr().is_terminal().then(|| {
             let b = ProgressBar::with_draw_target(Some(0), ProgressDrawTarget::stderr());
             b.set_style(
-                ProgressStyle::with_template("{bar:40} {pos}/{len} samples  {elapsed} elapsed, ETA {eta}  {msg}")
-                    .unwrap_or_else(|_| ProgressStyle::default_bar()),
+                ProgressStyle::with_template(
+                    "{bar:40} {pos}/{len} samples  {elapsed} elapsed, ETA {eta}  {msg}",
+                )
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
             );
             b
         });
-        Self { bar, total: AtomicUsize::new(0), done: AtomicUsize::new(0), every: AtomicUsize::new(1), lock: Mutex::new(()) }
+        Self {
+            bar,
+            total: AtomicUsize::new(0),
+            done: AtomicUsize::new(0),
+            every: AtomicUsize::new(1),
+            lock: Mutex::new(()),
+        }
     }
 
     fn on(&self, p: Progress) {
@@ -103,7 +119,12 @@ impl Drawer {
                 Some(b) => b.set_message(what),
                 None => eprintln!("preparing {what}"),
             },
-            Progress::Sample { split, sequence, name, error } => {
+            Progress::Sample {
+                split,
+                sequence,
+                name,
+                error,
+            } => {
                 let d = self.done.fetch_add(1, Ordering::Relaxed) + 1;
                 let t = self.total.load(Ordering::Relaxed);
                 if let Some(e) = &error {
@@ -131,7 +152,10 @@ impl Drawer {
 
 pub fn run(args: Args) -> Result<()> {
     let r = recipe::load(&args.recipe)?;
-    let out = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("{}-out", r.name)));
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("{}-out", r.name)));
     let opts = Options {
         out: out.clone(),
         jobs: args.jobs.max(1),
@@ -156,7 +180,8 @@ pub fn run(args: Args) -> Result<()> {
     if args.dry_run {
         return dry_run(&r, &out);
     }
-    let rep = pipeline::generate(&r, &opts, &progress).with_context(|| format!("generating {}", out.display()))?;
+    let rep = pipeline::generate(&r, &opts, &progress)
+        .with_context(|| format!("generating {}", out.display()))?;
     if let Some(b) = &drawer.bar {
         b.finish_and_clear();
     }
@@ -177,7 +202,12 @@ pub fn run(args: Args) -> Result<()> {
             eprintln!("failed: {}/{}/{}: {}", f.split, f.sequence, f.name, f.error);
         }
         if !args.keep_going {
-            bail!("{} of {} samples failed (listed in {}; --resume retries them)", rep.failures.len(), rep.planned, rep.manifest.display());
+            bail!(
+                "{} of {} samples failed (listed in {}; --resume retries them)",
+                rep.failures.len(),
+                rep.planned,
+                rep.manifest.display()
+            );
         }
     }
     Ok(())
@@ -186,7 +216,13 @@ pub fn run(args: Args) -> Result<()> {
 fn dry_run(r: &recipe::Recipe, out: &std::path::Path) -> Result<()> {
     let sources = pipeline::sources::Sources::new(r, out);
     let plan = pipeline::build_plan(&sources)?;
-    println!("plan of `{}` -> {} ({} sequences, {} samples)", r.name, out.display(), plan.sequences.len(), plan.samples());
+    println!(
+        "plan of `{}` -> {} ({} sequences, {} samples)",
+        r.name,
+        out.display(),
+        plan.sequences.len(),
+        plan.samples()
+    );
     for s in &plan.sequences {
         let d = &s.draw;
         println!(

@@ -20,7 +20,8 @@ pub fn npy_f32_bytes(shape: &[usize], data: &[f32]) -> Vec<u8> {
     out.extend_from_slice(&(header.len() as u16).to_le_bytes());
     out.extend_from_slice(header.as_bytes());
     for v in data {
-        out.write_all(&v.to_le_bytes()).expect("writing to a Vec cannot fail");
+        out.write_all(&v.to_le_bytes())
+            .expect("writing to a Vec cannot fail");
     }
     out
 }

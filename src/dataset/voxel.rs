@@ -62,7 +62,12 @@ mod tests {
     fn both_bins_unweighted_and_window() {
         let s = SensorSize::new(4, 3);
         // t_norm: 0 -> bins 0,1; 4500 of 9000 -> 4.5 -> bins 4,5; last -> bin 9 only.
-        let e = ev(&[(1, 2, 1000, 1), (1, 2, 5500, 0), (0, 0, 10_000, 1), (3, 1, 11_001, 1)]);
+        let e = ev(&[
+            (1, 2, 1000, 1),
+            (1, 2, 5500, 0),
+            (0, 0, 10_000, 1),
+            (3, 1, 11_001, 1),
+        ]);
         let g = evsnow_voxel(&e, s);
         let at = |x: usize, y: usize, b: usize| g[(y * 4 + x) * BINS + b];
         assert_eq!((at(1, 2, 0), at(1, 2, 1)), (1.0, 1.0));

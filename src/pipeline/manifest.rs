@@ -70,7 +70,8 @@ impl Manifest {
 
     pub fn write(&self, dir: &Path) -> Result<PathBuf, PipelineError> {
         let p = dir.join(file_name(self.shard));
-        let mut bytes = serde_json::to_vec_pretty(self).map_err(|e| PipelineError::Stage(e.to_string()))?;
+        let mut bytes =
+            serde_json::to_vec_pretty(self).map_err(|e| PipelineError::Stage(e.to_string()))?;
         bytes.push(b'\n');
         super::write_file_atomic(&p, &bytes)?;
         Ok(p)
@@ -104,7 +105,11 @@ pub fn merge(dir: &Path) -> Result<Manifest, PipelineError> {
         if *count.get_or_insert(s.count) != s.count {
             return Err(PipelineError::Output {
                 path: e.path(),
-                message: format!("shard count {} differs from the other manifests' {}", s.count, count.unwrap_or(0)),
+                message: format!(
+                    "shard count {} differs from the other manifests' {}",
+                    s.count,
+                    count.unwrap_or(0)
+                ),
             });
         }
         found.insert(s.index, m);
@@ -113,20 +118,31 @@ pub fn merge(dir: &Path) -> Result<Manifest, PipelineError> {
         path: dir.to_path_buf(),
         message: "no manifest.shard-I-of-N.json to merge (run `generate --shard I/N` first)".into(),
     })?;
-    let missing: Vec<String> = (0..n).filter(|i| !found.contains_key(i)).map(|i| i.to_string()).collect();
+    let missing: Vec<String> = (0..n)
+        .filter(|i| !found.contains_key(i))
+        .map(|i| i.to_string())
+        .collect();
     if !missing.is_empty() {
         return Err(PipelineError::Output {
             path: dir.to_path_buf(),
-            message: format!("shards {} of {n} are missing (copy their folders here first)", missing.join(", ")),
+            message: format!(
+                "shards {} of {n} are missing (copy their folders here first)",
+                missing.join(", ")
+            ),
         });
     }
     let mut it = found.into_values();
-    let mut out = it.next().ok_or_else(|| PipelineError::Plan("no shards".into()))?;
+    let mut out = it
+        .next()
+        .ok_or_else(|| PipelineError::Plan("no shards".into()))?;
     for m in it {
         if m.recipe_hash != out.recipe_hash {
             return Err(PipelineError::Output {
                 path: dir.to_path_buf(),
-                message: format!("shard manifests of different recipes ({} vs {})", out.recipe_hash, m.recipe_hash),
+                message: format!(
+                    "shard manifests of different recipes ({} vs {})",
+                    out.recipe_hash, m.recipe_hash
+                ),
             });
         }
         out.inputs.extend(m.inputs);

@@ -7,6 +7,7 @@ pub mod manifest;
 pub mod plan;
 mod run;
 pub mod sample;
+pub mod snow;
 pub mod sources;
 
 pub use manifest::{merge, Manifest, ShardRef};
@@ -47,6 +48,8 @@ pub enum PipelineError {
     Dataset(#[from] crate::dataset::DatasetError),
     #[error(transparent)]
     Stats(#[from] crate::stats::StatsError),
+    #[error(transparent)]
+    Depth(#[from] crate::depth::DepthError),
 }
 
 impl PipelineError {
@@ -106,7 +109,9 @@ pub fn write_file_atomic(path: &Path, bytes: &[u8]) -> Result<(), PipelineError>
         .suffix(".partial")
         .tempfile_in(&dir)
         .map_err(|e| PipelineError::io(path, e))?;
-    tmp.write_all(bytes).map_err(|e| PipelineError::io(path, e))?;
-    tmp.persist(path).map_err(|e| PipelineError::io(path, e.error))?;
+    tmp.write_all(bytes)
+        .map_err(|e| PipelineError::io(path, e))?;
+    tmp.persist(path)
+        .map_err(|e| PipelineError::io(path, e.error))?;
     Ok(())
 }

@@ -140,8 +140,11 @@ pub fn build(
                 )));
             }
             let mut rng = seed::rng(recipe.seed, &name, seed::SEQUENCE_LEVEL, "start");
-            let start = crate::recipe::Dist::Uniform { min: 0u32, max: (avail - span) as u32 }
-                .sample(&mut rng) as usize;
+            let start = crate::recipe::Dist::Uniform {
+                min: 0u32,
+                max: (avail - span) as u32,
+            }
+            .sample(&mut rng) as usize;
             let mut samples = Vec::with_capacity(frames);
             for j in 0..frames {
                 let fi = start + j * stride;

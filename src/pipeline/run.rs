@@ -66,7 +66,9 @@ pub fn prepare_output(recipe: &Recipe, opts: &Options) -> Result<(), PipelineErr
 /// Whether the output folder may be used; `Ok(true)`: it must be cleared first (--force).
 pub fn check_output(recipe: &Recipe, opts: &Options) -> Result<bool, PipelineError> {
     let out = &opts.out;
-    let non_empty = std::fs::read_dir(out).map(|mut d| d.next().is_some()).unwrap_or(false);
+    let non_empty = std::fs::read_dir(out)
+        .map(|mut d| d.next().is_some())
+        .unwrap_or(false);
     if non_empty {
         match identity_of(out) {
             Some(id) if id.recipe_hash == recipe.hash => {}
@@ -103,7 +105,8 @@ fn claim_output(recipe: &Recipe, opts: &Options) -> Result<(), PipelineError> {
     let bytes = serde_json::to_vec_pretty(&id).map_err(|e| PipelineError::Stage(e.to_string()))?;
     write_file_atomic(&st.join("dataset.json"), &bytes)?;
     write_file_atomic(&out.join("recipe.toml"), recipe.text.as_bytes())?;
-    let resolved = serde_json::to_vec_pretty(recipe).map_err(|e| PipelineError::Stage(e.to_string()))?;
+    let resolved =
+        serde_json::to_vec_pretty(recipe).map_err(|e| PipelineError::Stage(e.to_string()))?;
     write_file_atomic(&st.join("recipe.resolved.json"), &resolved)
 }
 
@@ -120,7 +123,11 @@ fn clear_dataset(out: &Path) -> Result<(), PipelineError> {
             || name.starts_with("manifest")
             || (p.is_dir() && looks_like_split(&p));
         if ours {
-            let r = if p.is_dir() { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
+            let r = if p.is_dir() {
+                std::fs::remove_dir_all(&p)
+            } else {
+                std::fs::remove_file(&p)
+            };
             r.map_err(|e| PipelineError::io(&p, e))?;
         }
     }
@@ -129,7 +136,10 @@ fn clear_dataset(out: &Path) -> Result<(), PipelineError> {
 
 fn looks_like_split(p: &Path) -> bool {
     std::fs::read_dir(p)
-        .map(|d| d.flatten().any(|s| s.path().join("meta").is_dir() || s.path().join("images").is_dir()))
+        .map(|d| {
+            d.flatten()
+                .any(|s| s.path().join("meta").is_dir() || s.path().join("images").is_dir())
+        })
         .unwrap_or(false)
 }
 
@@ -156,7 +166,10 @@ fn finished(dir: &Path, name: &str, recipe_hash: &str) -> Option<SampleHashes> {
         }
     }
     let mut all = meta.hashes.clone();
-    all.insert(evsnow::meta(name), crate::dataset::sample::sha256_bytes(&bytes));
+    all.insert(
+        evsnow::meta(name),
+        crate::dataset::sample::sha256_bytes(&bytes),
+    );
     Some(all)
 }
 
@@ -185,11 +198,16 @@ fn env_usize(k: &str) -> Option<usize> {
 /// Run the samples of this shard. Failure injection for tests: `SNOWKEY_CRASH_AT=k` aborts
 /// the process in the middle of committing the k-th sample of the shard (as a kill
 /// would); `SNOWKEY_FAIL_SAMPLE=<sequence>/<name>` makes that sample fail.
-pub fn generate(recipe: &Recipe, opts: &Options, progress: &(dyn Fn(Progress) + Sync)) -> Result<Report, PipelineError> {
+pub fn generate(
+    recipe: &Recipe,
+    opts: &Options,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Report, PipelineError> {
     if recipe.layout == Layout::Dsec {
         return Err(PipelineError::Missing {
             stage: "output",
-            what: "the DSEC-like output layout is not in this build yet (use layout = \"evsnow\")".into(),
+            what: "the DSEC-like output layout is not in this build yet (use layout = \"evsnow\")"
+                .into(),
         });
     }
     let clear = check_output(recipe, opts)?;
@@ -201,7 +219,10 @@ pub fn generate(recipe: &Recipe, opts: &Options, progress: &(dyn Fn(Progress) + 
     claim_output(recipe, opts)?;
     let (si, sn) = opts.shard.map(|s| (s.index, s.count)).unwrap_or((0, 1));
     let seqs = plan.shard(si, sn);
-    let tasks: Vec<(&SequencePlan, usize)> = seqs.iter().flat_map(|s| (0..s.samples.len()).map(move |j| (*s, j))).collect();
+    let tasks: Vec<(&SequencePlan, usize)> = seqs
+        .iter()
+        .flat_map(|s| (0..s.samples.len()).map(move |j| (*s, j)))
+        .collect();
     let tag = format!("shard-{si}-of-{sn}");
     let work = opts.out.join(STATE).join("tmp").join(&tag);
     let _ = std::fs::remove_dir_all(&work);
@@ -211,11 +232,18 @@ pub fn generate(recipe: &Recipe, opts: &Options, progress: &(dyn Fn(Progress) + 
         let dir = seq_dir(&opts.out, s);
         let name = &s.samples[*j].name;
         sweep_partial(&dir, name);
-        let f = if opts.resume { finished(&dir, name, &recipe.hash) } else { None };
+        let f = if opts.resume {
+            finished(&dir, name, &recipe.hash)
+        } else {
+            None
+        };
         done0 += f.is_some() as usize;
         pre.push(f);
     }
-    progress(Progress::Started { total: tasks.len(), done: done0 });
+    progress(Progress::Started {
+        total: tasks.len(),
+        done: done0,
+    });
     let crash_at = env_usize("SNOWKEY_CRASH_AT");
     let fail = std::env::var("SNOWKEY_FAIL_SAMPLE").ok();
     let stop = AtomicBool::new(false);
@@ -240,12 +268,24 @@ pub fn generate(recipe: &Recipe, opts: &Options, progress: &(dyn Fn(Progress) + 
                     return Outcome::Skipped(entry(h));
                 }
                 let r = if stop.load(Ordering::Relaxed) {
-                    Err(PipelineError::Stage("not run: an earlier sample failed (--fail-fast)".into()))
+                    Err(PipelineError::Stage(
+                        "not run: an earlier sample failed (--fail-fast)".into(),
+                    ))
                 } else if fail.as_deref() == Some(&format!("{}/{}", s.name, sp.name)) {
-                    Err(PipelineError::Stage("injected failure (SNOWKEY_FAIL_SAMPLE)".into()))
+                    Err(PipelineError::Stage(
+                        "injected failure (SNOWKEY_FAIL_SAMPLE)".into(),
+                    ))
                 } else {
-                    let job = SampleJob { sources: &sources, seq: s, sample: sp };
-                    job.run(&work, &seq_dir(&opts.out, s), (crash_at == Some(k)).then_some(3))
+                    let job = SampleJob {
+                        sources: &sources,
+                        seq: s,
+                        sample: sp,
+                    };
+                    job.run(
+                        &work,
+                        &seq_dir(&opts.out, s),
+                        (crash_at == Some(k)).then_some(3),
+                    )
                 };
                 let out = match r {
                     Ok(h) => Outcome::Done(entry(h)),
@@ -318,7 +358,10 @@ pub fn generate(recipe: &Recipe, opts: &Options, progress: &(dyn Fn(Progress) + 
 }
 
 /// Inputs the shard's samples read, with sizes and sha256 (generated scenes excluded).
-fn input_entries(sources: &Sources, seqs: &[&SequencePlan]) -> Result<Vec<InputEntry>, PipelineError> {
+fn input_entries(
+    sources: &Sources,
+    seqs: &[&SequencePlan],
+) -> Result<Vec<InputEntry>, PipelineError> {
     let mut files: BTreeSet<PathBuf> = BTreeSet::new();
     for s in seqs {
         if let BackgroundKind::Dsec { dir } = &s.background.kind {
@@ -345,7 +388,9 @@ fn input_entries(sources: &Sources, seqs: &[&SequencePlan]) -> Result<Vec<InputE
     files
         .into_par_iter()
         .map(|p| {
-            let size = std::fs::metadata(&p).map_err(|e| PipelineError::io(&p, e))?.len();
+            let size = std::fs::metadata(&p)
+                .map_err(|e| PipelineError::io(&p, e))?
+                .len();
             Ok(InputEntry {
                 path: sources.display_path(&p),
                 size,
@@ -378,7 +423,10 @@ pub fn finalize(
             text.push_str(s);
             text.push('\n');
         }
-        write_file_atomic(&out.join("splits").join(format!("{split}.txt")), text.as_bytes())?;
+        write_file_atomic(
+            &out.join("splits").join(format!("{split}.txt")),
+            text.as_bytes(),
+        )?;
     }
     if !with_stats || manifest.samples.is_empty() {
         return Ok((mpath, None));
@@ -402,7 +450,10 @@ pub fn merge_manifests(
     if m.recipe_hash != recipe.hash {
         return Err(PipelineError::Output {
             path: out.to_path_buf(),
-            message: format!("shard manifests are of another recipe (sha256 {})", m.recipe_hash),
+            message: format!(
+                "shard manifests are of another recipe (sha256 {})",
+                m.recipe_hash
+            ),
         });
     }
     finalize(recipe, out, &m, with_stats, progress)

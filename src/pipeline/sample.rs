@@ -3,7 +3,7 @@
 //! merged events + voxel, then every file staged and committed atomically.
 
 use super::plan::{SamplePlan, SequencePlan};
-use super::sources::{BackgroundData, ClipEvents, Sources as InputSources};
+use super::sources::{BackgroundData, Sources as InputSources};
 use super::PipelineError;
 use crate::composite::{self, CompositeParams, Frame, ThinningKey, LABEL_BACKGROUND};
 use crate::dataset::meta::*;
@@ -46,7 +46,10 @@ impl SampleJob<'_> {
     fn range(&self) -> (Micros, Micros) {
         let l = self.recipe().composite.margin();
         let s = self.sample;
-        (s.window.0.min(s.exposure.0) - l, s.window.1.max(s.exposure.1) + l)
+        (
+            s.window.0.min(s.exposure.0) - l,
+            s.window.1.max(s.exposure.1) + l,
+        )
     }
 
     fn frame(&self, bg: &BackgroundData, size: SensorSize) -> Result<Rgb, PipelineError> {
@@ -66,30 +69,24 @@ impl SampleJob<'_> {
         ))
     }
 
-    fn depth(&self, bg: &BackgroundData, size: SensorSize) -> Result<Vec<f32>, PipelineError> {
-        let dims = (size.width as usize, size.height as usize);
-        match &self.recipe().depth {
+    /// The normalised depth `d` in the target frame, from the recipe's depth source.
+    fn depth(&self, bg: &BackgroundData, gt: &Rgb) -> Result<Vec<f32>, PipelineError> {
+        use crate::depth::DepthSource;
+        let z_far = self.recipe().params.z_far_m;
+        let map = match &self.recipe().depth {
             DepthCfg::Known => {
-                let p = bg
-                    .seq
-                    .root
-                    .join(format!("depth/event/{:06}.exr", self.sample.frame_index));
-                let m = images::read_exr_z(&p)?;
-                images::expect_dims(&p, (m.width, m.height), dims)?;
-                let kind = crate::render::DepthKind::Metric {
-                    z_far_m: self.recipe().params.z_far_m,
-                };
-                crate::render::normalised_depth(&m.data, dims, kind)
-                    .map_err(|e| PipelineError::Render(e.in_file(&p)))
+                crate::depth::KnownDepth::open(&bg.seq.root, self.sample.frame_index, z_far)?
+                    .depth(gt)?
             }
-            other => Err(PipelineError::Missing {
-                stage: "depth",
-                what: format!(
-                    "depth source `{}` needs the depth module, not in this build",
-                    other.name()
-                ),
-            }),
-        }
+            DepthCfg::Onnx { .. } => self.sources.onnx()?.depth(gt)?,
+            DepthCfg::DsecDisparity => {
+                let path = disparity_for(bg, self.sample.frame_t)?;
+                let fill = crate::depth::FillParams::default();
+                crate::depth::DsecDisparityDepth::from_png(&path, &bg.calib, fill, z_far)?
+                    .depth(gt)?
+            }
+        };
+        Ok(map.normalised()?)
     }
 
     fn render(&self) -> Result<Rendered, PipelineError> {
@@ -104,7 +101,7 @@ impl SampleJob<'_> {
         let (bg_ev, bg_outside) = crate::io::dsec::rectify(&raw, &bg.rectify);
         // Frame side.
         let gt = self.frame(&bg, size)?;
-        let depth = self.depth(&bg, size)?;
+        let depth = self.depth(&bg, &gt)?;
         let hazy = crate::render::haze(&gt, &depth, d.haze_a, d.haze_beta)?;
         let l_haze = hazy.luminance();
         let light = crate::render::SnowLight {
@@ -115,7 +112,8 @@ impl SampleJob<'_> {
         let bright = crate::render::brightness(&l_haze, d.haze_a, &light)?;
         // Snow.
         let clip = self.sources.clip(&self.seq.snow)?;
-        let (snow, snow_refs, snow_outside) = place_snow(self, &clip, size, (a, b))?;
+        let (snow, snow_refs, snow_outside) =
+            super::snow::place(recipe.seed, self.seq, &clip, size, (a, b))?;
         let params = self.composite_params();
         let (t0, t1) = self.sample.exposure;
         let matte = crate::render::coverage_matte(&snow, size, t0, t1, params.presence())?;
@@ -180,32 +178,56 @@ impl SampleJob<'_> {
                 composite::Polarity::Recorded
             },
             refractory_us: c.refractory.0,
-            thinning: c.haze_thinning.then(|| {
-                ThinningKey::new(self.recipe().seed, &self.seq.name, &self.sample.name)
-            }),
+            thinning: c
+                .haze_thinning
+                .then(|| ThinningKey::new(self.recipe().seed, &self.seq.name, &self.sample.name)),
         }
     }
 
     /// Render, stage every file, commit (meta last). Returns the hashes (meta included).
-    pub fn run(&self, work: &Path, seq_dir: &Path, crash_after: Option<usize>) -> Result<SampleHashes, PipelineError> {
+    pub fn run(
+        &self,
+        work: &Path,
+        seq_dir: &Path,
+        crash_after: Option<usize>,
+    ) -> Result<SampleHashes, PipelineError> {
         let r = self.render()?;
         let name = &self.sample.name;
         let mut st = SampleStage::new(work)?;
         let size = SensorSize::new(r.gt.width as u16, r.gt.height as u16);
         images::write_rgb8(&st.path(&evsnow::masked(name))?, &r.snowy)?;
         images::write_rgb8(&st.path(&evsnow::gt(name))?, &r.gt)?;
-        images::write_grey8_raw(&st.path(&evsnow::mask(name))?, r.gt.width, r.gt.height, &r.mask)?;
+        images::write_grey8_raw(
+            &st.path(&evsnow::mask(name))?,
+            r.gt.width,
+            r.gt.height,
+            &r.mask,
+        )?;
         images::write_rgb8(&st.path(&evsnow::haze(name))?, &r.hazy)?;
-        images::write_exr_z(&st.path(&evsnow::depth(name))?, r.gt.width, r.gt.height, &r.depth)?;
-        crate::io::evsnow_h5::write_evsnow_h5(&st.path(&evsnow::events(name))?, &r.events, Some(&r.labels))?;
+        images::write_exr_z(
+            &st.path(&evsnow::depth(name))?,
+            r.gt.width,
+            r.gt.height,
+            &r.depth,
+        )?;
+        crate::io::evsnow_h5::write_evsnow_h5(
+            &st.path(&evsnow::events(name))?,
+            &r.events,
+            Some(&r.labels),
+        )?;
         let vox = evsnow_voxel(&r.events, size);
         let vp = st.path(&evsnow::voxel(name))?;
-        let shape = [size.height as usize, size.width as usize, crate::dataset::voxel::BINS];
+        let shape = [
+            size.height as usize,
+            size.width as usize,
+            crate::dataset::voxel::BINS,
+        ];
         std::fs::write(&vp, npy::npy_f32_bytes(&shape, &vox))
             .map_err(|e| PipelineError::Dataset(crate::dataset::DatasetError::io(&vp, e)))?;
         let hashes = st.hashes()?;
         let meta = self.meta(&r, hashes.clone())?;
-        let bytes = serde_json::to_vec_pretty(&meta).map_err(|e| PipelineError::Stage(e.to_string()))?;
+        let bytes =
+            serde_json::to_vec_pretty(&meta).map_err(|e| PipelineError::Stage(e.to_string()))?;
         let meta_rel = evsnow::meta(name);
         st.commit(seq_dir, &meta_rel, &bytes, crash_after)?;
         let mut all = hashes;
@@ -213,7 +235,11 @@ impl SampleJob<'_> {
         Ok(all)
     }
 
-    fn meta(&self, r: &Rendered, hashes: BTreeMap<String, String>) -> Result<SampleMeta, PipelineError> {
+    fn meta(
+        &self,
+        r: &Rendered,
+        hashes: BTreeMap<String, String>,
+    ) -> Result<SampleMeta, PipelineError> {
         let recipe = self.recipe();
         let d = &self.seq.draw;
         let s = self.sample;
@@ -223,8 +249,10 @@ impl SampleJob<'_> {
         let snowy = to_rgb_image(&r.snowy);
         let gt = to_rgb_image(&r.gt);
         let conv = crate::eval::Conventions::Evsnow;
-        let psnr = crate::eval::psnr::psnr(&snowy, &gt, conv).map_err(|e| PipelineError::Stage(e.to_string()))?;
-        let ssim = crate::eval::ssim::ssim(&snowy, &gt, conv).map_err(|e| PipelineError::Stage(e.to_string()))?;
+        let psnr = crate::eval::psnr::psnr(&snowy, &gt, conv)
+            .map_err(|e| PipelineError::Stage(e.to_string()))?;
+        let ssim = crate::eval::ssim::ssim(&snowy, &gt, conv)
+            .map_err(|e| PipelineError::Stage(e.to_string()))?;
         let j0 = d.jitter.first().copied().unwrap_or([0.0, 1.0, 0.0, 0.0]);
         Ok(SampleMeta {
             snowkey_version: crate::VERSION.to_string(),
@@ -239,18 +267,28 @@ impl SampleJob<'_> {
             },
             sources: Sources {
                 background: BackgroundRef {
-                    path: self.sources.display_path(&bgdir.join("events/left/events.h5")),
+                    path: self
+                        .sources
+                        .display_path(&bgdir.join("events/left/events.h5")),
                     t0: a.0,
                     t1: b.0,
                 },
                 snow: r.snow_refs.clone(),
             },
-            window: Span { t0: s.window.0 .0, t1: s.window.1 .0 },
-            exposure: Span { t0: s.exposure.0 .0, t1: s.exposure.1 .0 },
+            window: Span {
+                t0: s.window.0 .0,
+                t1: s.window.1 .0,
+            },
+            exposure: Span {
+                t0: s.exposure.0 .0,
+                t1: s.exposure.1 .0,
+            },
             frame: FrameRef {
                 index: s.frame_index,
                 t: s.frame_t.0,
-                path: self.sources.display_path(&bgdir.join(format!("images/left/rectified/{:06}.png", s.frame_index))),
+                path: self.sources.display_path(
+                    &bgdir.join(format!("images/left/rectified/{:06}.png", s.frame_index)),
+                ),
             },
             haze: HazeMeta {
                 a: d.haze_a,
@@ -284,7 +322,10 @@ impl SampleJob<'_> {
             },
             counts: r.counts,
             occluded_fraction: r.occluded_fraction,
-            metrics: Metrics { psnr, ssim: Some(ssim) },
+            metrics: Metrics {
+                psnr,
+                ssim: Some(ssim),
+            },
             hashes,
         })
     }
@@ -296,7 +337,11 @@ fn keep_probability(j: &Rgb, d: &[f32], a: f64, beta: f64) -> Vec<f64> {
         .iter()
         .zip(d)
         .map(|(&jv, &dv)| {
-            composite::rules::thinning_keep_probability(jv, crate::render::transmission(dv as f64, beta), a)
+            composite::rules::thinning_keep_probability(
+                jv,
+                crate::render::transmission(dv as f64, beta),
+                a,
+            )
         })
         .collect()
 }
@@ -310,17 +355,23 @@ pub fn to_rgb_image(img: &Rgb) -> image::RgbImage {
     out
 }
 
-/// Snow of the sample's range through the per-sequence augmentation (time map, flip,
-/// density layers, placement into the target frame).
-fn place_snow(
-    job: &SampleJob,
-    clip: &ClipEvents,
-    _size: SensorSize,
-    _range: (Micros, Micros),
-) -> Result<(Events, Vec<SnowRef>, u64), PipelineError> {
-    let _ = (job, clip);
-    Err(PipelineError::Missing {
-        stage: "augment",
-        what: "snow augmentation and placement (augment::SnowAugment) is not in this build".into(),
+/// The disparity map of a frame: the one with the nearest timestamp (DSEC: 10 Hz, every
+/// other frame), preferring the camRect0 maps of `disparity/event`.
+fn disparity_for(bg: &BackgroundData, t: Micros) -> Result<std::path::PathBuf, PipelineError> {
+    let seq = &bg.seq;
+    let list = if seq.disparity_event.is_empty() {
+        &seq.disparity_image
+    } else {
+        &seq.disparity_event
+    };
+    let best = seq
+        .disparity_timestamps
+        .iter()
+        .enumerate()
+        .min_by_key(|(_, ts)| (ts.0 - t.0).abs())
+        .map(|(i, _)| i);
+    best.and_then(|i| list.get(i)).cloned().ok_or_else(|| PipelineError::Missing {
+        stage: "depth",
+        what: format!("{}: no disparity maps (disparity/ exists for DSEC train sequences only; use depth source \"onnx\")", seq.root.display()),
     })
 }

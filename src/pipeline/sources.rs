@@ -40,7 +40,11 @@ pub struct Sources<'a> {
     pub out: PathBuf,
     clips: Mutex<HashMap<String, Slot<ClipEvents>>>,
     backgrounds: Mutex<HashMap<String, Slot<BackgroundData>>>,
+    onnx: OnceLock<Result<Arc<OnnxSource>, String>>,
 }
+
+/// The recipe's ONNX depth network behind the on-disk cache (`<out>/.snowkey/depth-cache`).
+pub type OnnxSource = crate::depth::CachedDepth<crate::depth::OnnxDepth>;
 
 fn slot<T>(m: &Mutex<HashMap<String, Slot<T>>>, key: &str) -> Slot<T> {
     let mut g = m.lock().unwrap_or_else(|e| e.into_inner());
@@ -54,6 +58,7 @@ impl<'a> Sources<'a> {
             out: out.to_path_buf(),
             clips: Mutex::default(),
             backgrounds: Mutex::default(),
+            onnx: OnceLock::new(),
         }
     }
 
@@ -67,9 +72,10 @@ impl<'a> Sources<'a> {
 
     pub fn scene_cache(&self) -> PathBuf {
         match &self.recipe.background {
-            crate::recipe::BackgroundSource::Synthetic(s) => {
-                s.cache.clone().unwrap_or_else(|| self.out.join(".snowkey/scenes"))
-            }
+            crate::recipe::BackgroundSource::Synthetic(s) => s
+                .cache
+                .clone()
+                .unwrap_or_else(|| self.out.join(".snowkey/scenes")),
             _ => self.out.join(".snowkey/scenes"),
         }
     }
@@ -105,24 +111,72 @@ impl<'a> Sources<'a> {
 
     pub fn background(&self, bg: &Background) -> Result<Arc<BackgroundData>, PipelineError> {
         let s = slot(&self.backgrounds, &bg.name);
-        let r = s.get_or_init(|| self.load_background(bg).map(Arc::new).map_err(|e| e.to_string()));
+        let r = s.get_or_init(|| {
+            self.load_background(bg)
+                .map(Arc::new)
+                .map_err(|e| e.to_string())
+        });
         r.clone().map_err(PipelineError::Stage)
     }
 
     fn load_background(&self, bg: &Background) -> Result<BackgroundData, PipelineError> {
         let seq = DsecSequence::open(self.background_dir(bg))?;
         let rectify = seq.read_rectify_map()?;
-        let cal = seq.calibration_path.clone().ok_or_else(|| PipelineError::Missing {
-            stage: "background",
-            what: format!("{}: calibration/cam_to_cam.yaml", seq.root.display()),
-        })?;
+        let cal = seq
+            .calibration_path
+            .clone()
+            .ok_or_else(|| PipelineError::Missing {
+                stage: "background",
+                what: format!("{}: calibration/cam_to_cam.yaml", seq.root.display()),
+            })?;
         let calib = CamToCam::from_file(&cal)?;
-        Ok(BackgroundData { seq, rectify, calib })
+        Ok(BackgroundData {
+            seq,
+            rectify,
+            calib,
+        })
+    }
+
+    /// The ONNX depth source, loaded once.
+    pub fn onnx(&self) -> Result<Arc<OnnxSource>, PipelineError> {
+        let r = self
+            .onnx
+            .get_or_init(|| self.load_onnx().map(Arc::new).map_err(|e| e.to_string()));
+        r.clone().map_err(PipelineError::Stage)
+    }
+
+    fn load_onnx(&self) -> Result<OnnxSource, PipelineError> {
+        let crate::recipe::DepthCfg::Onnx {
+            model,
+            preset,
+            threads,
+        } = &self.recipe.depth
+        else {
+            return Err(PipelineError::Plan(
+                "the recipe's depth source is not onnx".into(),
+            ));
+        };
+        let name: crate::depth::PresetName = preset.parse().map_err(PipelineError::Plan)?;
+        let preset = crate::depth::Preset::named(name)?;
+        let opts = crate::depth::OnnxOptions {
+            threads: *threads as usize,
+            z_far_m: self.recipe.params.z_far_m,
+            ..Default::default()
+        };
+        let net = crate::depth::OnnxDepth::load(model, preset, opts)?;
+        Ok(crate::depth::CachedDepth::new(
+            net,
+            &self.out.join(".snowkey/depth-cache"),
+        )?)
     }
 
     pub fn clip(&self, clip: &SnowClip) -> Result<Arc<ClipEvents>, PipelineError> {
         let s = slot(&self.clips, &clip.name);
-        let r = s.get_or_init(|| self.load_clip(clip).map(Arc::new).map_err(|e| e.to_string()));
+        let r = s.get_or_init(|| {
+            self.load_clip(clip)
+                .map(Arc::new)
+                .map_err(|e| e.to_string())
+        });
         r.clone().map_err(PipelineError::Stage)
     }
 
@@ -132,7 +186,12 @@ impl<'a> Sources<'a> {
                 let mut p = crate::simulate::SnowParams {
                     size: cfg.size,
                     duration: cfg.duration,
-                    seed: seed::derive(self.recipe.seed, &clip.name, seed::SEQUENCE_LEVEL, "snowfall"),
+                    seed: seed::derive(
+                        self.recipe.seed,
+                        &clip.name,
+                        seed::SEQUENCE_LEVEL,
+                        "snowfall",
+                    ),
                     density: cfg.flakes,
                     speed: cfg.fall_speed_px_s,
                     ..Default::default()
@@ -148,7 +207,15 @@ impl<'a> Sources<'a> {
                     label: format!("sim:{}", clip.name),
                 })
             }
-            (ClipKind::Recording { path, start, end, size }, _) => {
+            (
+                ClipKind::Recording {
+                    path,
+                    start,
+                    end,
+                    size,
+                },
+                _,
+            ) => {
                 let opts = crate::io::OpenOptions {
                     size: *size,
                     ..Default::default()
@@ -156,7 +223,10 @@ impl<'a> Sources<'a> {
                 let (mut events, found) = crate::io::read_all(path, &opts)?;
                 let size = size.or(found).ok_or_else(|| PipelineError::Missing {
                     stage: "snow",
-                    what: format!("{}: sensor size unknown (give width/height in the recipe clip)", path.display()),
+                    what: format!(
+                        "{}: sensor size unknown (give width/height in the recipe clip)",
+                        path.display()
+                    ),
                 })?;
                 let first = events.first_t().unwrap_or_default();
                 let last = events.last_t().unwrap_or_default();

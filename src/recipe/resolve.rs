@@ -79,8 +79,8 @@ impl Cx<'_> {
 
     fn dir(&self) -> PathBuf {
         match self.path.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
+            Some(p) => p.to_path_buf(),
+            None => PathBuf::new(),
         }
     }
 
@@ -540,7 +540,11 @@ impl Cx<'_> {
                 None => 2000,
             }),
             flakes: self.positive(&s.flakes, "snow.simulator.flakes", 150.0)?,
-            fall_speed_px_s: self.positive(&s.fall_speed_px_s, "snow.simulator.fall_speed_px_s", 450.0)?,
+            fall_speed_px_s: self.positive(
+                &s.fall_speed_px_s,
+                "snow.simulator.fall_speed_px_s",
+                450.0,
+            )?,
             contrast: self.positive(&s.contrast, "snow.simulator.contrast", 0.2)?,
         })
     }
@@ -792,6 +796,11 @@ impl Cx<'_> {
             "dsec-disparity" => return Err(self.err(r.source.span(), "depth.source", "\"dsec-disparity\" needs DSEC backgrounds")),
             "onnx" => {
                 let model = r.model.as_ref().ok_or_else(|| self.err(d.span(), "depth.model", "missing: the .onnx file"))?;
+                if let Some(p) = &r.preset {
+                    if !["dpt", "midas-small", "depth-anything-v2"].contains(&p.get_ref().as_str()) {
+                        return Err(self.err(p.span(), "depth.preset", format!("unknown preset `{}` (use \"dpt\", \"midas-small\" or \"depth-anything-v2\")", p.get_ref())));
+                    }
+                }
                 DepthCfg::Onnx {
                     model: self.rel(model.get_ref()),
                     preset: r.preset.as_ref().map(|p| p.get_ref().clone()).unwrap_or_else(|| "dpt".into()),
