@@ -74,10 +74,16 @@ impl Plan {
 }
 
 /// Draw the sequence-level parameters of output sequence `name`.
-pub fn draw_sequence(recipe: &Recipe, name: &str) -> SeqDraw {
+/// `night`: the background's own lighting (synthetic scenes), which then wins over the draw.
+pub fn draw_sequence(recipe: &Recipe, name: &str, night: Option<bool>) -> SeqDraw {
     let p = &recipe.params;
     let mut rng = seed::rng(recipe.seed, name, seed::SEQUENCE_LEVEL, "params");
-    let lighting = p.lighting.sample(&mut rng);
+    let drawn = p.lighting.sample(&mut rng);
+    let lighting = match night {
+        Some(true) => "night".to_string(),
+        Some(false) => "day".to_string(),
+        None => drawn,
+    };
     let day_a = p.haze_a.sample(&mut rng);
     let night_a = p.night_a.sample(&mut rng);
     let haze_beta = p.haze_beta.sample(&mut rng);
@@ -113,17 +119,21 @@ pub fn draw_sequence(recipe: &Recipe, name: &str) -> SeqDraw {
 }
 
 /// Build the plan. `timing(split, background)` gives the frames of a background.
-pub fn build(
-    recipe: &Recipe,
-    timing: &dyn Fn(&str, &Background) -> Result<BackgroundTiming, PipelineError>,
-) -> Result<Plan, PipelineError> {
+/// What the planner needs to know of a background.
+pub trait BackgroundInfo {
+    fn timing(&self, bg: &Background) -> Result<BackgroundTiming, PipelineError>;
+    /// `Some(night)` when the background fixes the lighting (synthetic scenes).
+    fn night(&self, bg: &Background) -> Option<bool>;
+}
+
+pub fn build(recipe: &Recipe, info: &dyn BackgroundInfo) -> Result<Plan, PipelineError> {
     let mut sequences = Vec::new();
     let margin = recipe.composite.margin();
     let stride = recipe.sampling.frame_stride as usize;
     for split in &recipe.splits {
         let mut timings = Vec::new();
         for bg in &split.backgrounds {
-            timings.push(timing(&split.name, bg)?);
+            timings.push(info.timing(bg)?);
         }
         for k in 0..split.sequences {
             let bi = k as usize % split.backgrounds.len();
@@ -179,7 +189,7 @@ pub fn build(
             sequences.push(SequencePlan {
                 index: sequences.len(),
                 split: split.name.clone(),
-                draw: draw_sequence(recipe, &name),
+                draw: draw_sequence(recipe, &name, info.night(bg)),
                 name,
                 background: bg.clone(),
                 snow: split.snow[k as usize % split.snow.len()].clone(),

@@ -145,7 +145,19 @@ fn looks_like_split(p: &Path) -> bool {
 
 /// Build the plan (metadata only).
 pub fn build_plan(sources: &Sources) -> Result<Plan, PipelineError> {
-    plan::build(sources.recipe, &|_split, bg| sources.timing(bg))
+    plan::build(sources.recipe, sources)
+}
+
+impl plan::BackgroundInfo for Sources<'_> {
+    fn timing(
+        &self,
+        bg: &crate::recipe::Background,
+    ) -> Result<plan::BackgroundTiming, PipelineError> {
+        Sources::timing(self, bg)
+    }
+    fn night(&self, bg: &crate::recipe::Background) -> Option<bool> {
+        self.scene_night(bg)
+    }
 }
 
 fn seq_dir(out: &Path, s: &SequencePlan) -> PathBuf {
@@ -223,6 +235,7 @@ pub fn generate(
         .iter()
         .flat_map(|s| (0..s.samples.len()).map(move |j| (*s, j)))
         .collect();
+    prepare_backgrounds(&sources, &seqs, opts.jobs, progress)?;
     let tag = format!("shard-{si}-of-{sn}");
     let work = opts.out.join(STATE).join("tmp").join(&tag);
     let _ = std::fs::remove_dir_all(&work);
@@ -354,6 +367,33 @@ pub fn generate(
         failures,
         manifest: mpath,
         stats,
+    })
+}
+
+/// Generate the synthetic scenes the shard needs (once each; cached in the output).
+fn prepare_backgrounds(
+    sources: &Sources,
+    seqs: &[&SequencePlan],
+    jobs: usize,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<(), PipelineError> {
+    let mut seen = BTreeSet::new();
+    let bgs: Vec<_> = seqs
+        .iter()
+        .map(|s| &s.background)
+        .filter(|b| seen.insert(b.name.clone()))
+        .collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()
+        .map_err(|e| PipelineError::Stage(format!("thread pool: {e}")))?;
+    pool.install(|| {
+        bgs.par_iter().try_for_each(|bg| {
+            if matches!(bg.kind, BackgroundKind::Synthetic { .. }) {
+                progress(Progress::Preparing(format!("synthetic scene {}", bg.name)));
+            }
+            sources.prepare(bg)
+        })
     })
 }
 

@@ -62,11 +62,19 @@ impl<'a> Sources<'a> {
         }
     }
 
-    /// Folder of a background in DSEC layout.
+    /// Folder of a background in DSEC layout (synthetic scenes: in the scene cache, named
+    /// by the scene and a hash of its configuration).
     pub fn background_dir(&self, bg: &Background) -> PathBuf {
         match &bg.kind {
             BackgroundKind::Dsec { dir } => dir.clone(),
-            BackgroundKind::Synthetic { .. } => self.scene_cache().join(&bg.name),
+            BackgroundKind::Synthetic { .. } => match self.scene_config(bg) {
+                Some(c) => {
+                    let json = serde_json::to_vec(&c).unwrap_or_default();
+                    let h = crate::dataset::sample::sha256_bytes(&json);
+                    self.scene_cache().join(format!("{}-{}", bg.name, &h[..12]))
+                }
+                None => self.scene_cache().join(&bg.name),
+            },
         }
     }
 
@@ -80,28 +88,73 @@ impl<'a> Sources<'a> {
         }
     }
 
-    /// Make sure a synthetic scene exists (generating it if needed); no-op for DSEC.
-    pub fn prepare(&self, bg: &Background) -> Result<(), PipelineError> {
-        match &bg.kind {
-            BackgroundKind::Dsec { .. } => Ok(()),
-            BackgroundKind::Synthetic { .. } => {
-                let dir = self.background_dir(bg);
-                if dir.join(".complete").is_file() {
-                    return Ok(());
-                }
-                Err(PipelineError::Missing {
-                    stage: "synthetic background",
-                    what: format!(
-                        "{}: the driving-scene generator (`snowkey simulate scene`) is not in this build",
-                        dir.display()
-                    ),
-                })
-            }
+    /// Whether a synthetic scene is a night scene: fixed by the recipe, or drawn once per
+    /// scene from `[lighting].mode` (`lighting = "lighting"`).
+    pub fn scene_night(&self, bg: &Background) -> Option<bool> {
+        let crate::recipe::BackgroundSource::Synthetic(cfg) = &self.recipe.background else {
+            return None;
+        };
+        if !matches!(bg.kind, BackgroundKind::Synthetic { .. }) {
+            return None;
         }
+        Some(match cfg.lighting.as_str() {
+            "day" => false,
+            "night" => true,
+            _ => {
+                let mut rng = seed::rng(
+                    self.recipe.seed,
+                    &bg.name,
+                    seed::SEQUENCE_LEVEL,
+                    "scene-lighting",
+                );
+                self.recipe.params.lighting.sample(&mut rng) == "night"
+            }
+        })
     }
 
+    /// The scene generator's settings for a synthetic background.
+    pub fn scene_config(&self, bg: &Background) -> Option<crate::simulate::scene::SceneConfig> {
+        let crate::recipe::BackgroundSource::Synthetic(cfg) = &self.recipe.background else {
+            return None;
+        };
+        Some(crate::simulate::scene::SceneConfig {
+            frames: cfg.frames,
+            fps: cfg.fps,
+            night: self.scene_night(bg)?,
+            seed: seed::derive(self.recipe.seed, &bg.name, seed::SEQUENCE_LEVEL, "scene"),
+            speed_mps: cfg.speed_mps,
+            exposure_us: cfg.exposure_us,
+            ..Default::default()
+        })
+    }
+
+    /// Make sure a synthetic scene exists, generating it if needed; no-op for DSEC.
+    pub fn prepare(&self, bg: &Background) -> Result<(), PipelineError> {
+        let Some(cfg) = self.scene_config(bg) else {
+            return Ok(());
+        };
+        let dir = self.background_dir(bg);
+        if dir.join("events/left/events.h5").is_file() {
+            return Ok(());
+        }
+        std::fs::create_dir_all(self.scene_cache())
+            .map_err(|e| PipelineError::io(&self.scene_cache(), e))?;
+        crate::simulate::scene::generate_sequence(&cfg, &dir, false, &mut |_| {})
+            .map_err(|e| PipelineError::Stage(format!("synthetic scene `{}`: {e}", bg.name)))?;
+        Ok(())
+    }
+
+    /// Frame timing of a background: from the files (DSEC) or the scene's clock.
     pub fn timing(&self, bg: &Background) -> Result<BackgroundTiming, PipelineError> {
-        self.prepare(bg)?;
+        if let Some(cfg) = self.scene_config(bg) {
+            cfg.validate()
+                .map_err(|e| PipelineError::Plan(format!("[background.synthetic]: {e}")))?;
+            let tl = cfg.timeline();
+            return Ok(BackgroundTiming {
+                frame_t: tl.mid,
+                exposures: tl.exposures,
+            });
+        }
         let seq = DsecSequence::open(self.background_dir(bg))?;
         Ok(BackgroundTiming {
             frame_t: seq.frame_timestamps.clone(),
