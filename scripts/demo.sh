@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
-# The demo: the most complete end-to-end path the toolkit has.
+# The demo: a complete synthetic DSEC-Snow-like dataset with its stats, from recipes/demo.toml
+# (synthetic driving scenes generated in-process by the scene generator, simulated snow).
 set -euo pipefail
 out=${1:-demo-out}
 bin=target/release/snowkey
-mkdir -p "$out"
 "$bin" --version
+"$bin" validate recipes/demo.toml
+"$bin" generate recipes/demo.toml --out "$out" --jobs "${JOBS:-2}" --resume
+echo "dataset: $out (report: $out/stats/report.html)"
