@@ -219,3 +219,40 @@ fn empty_stream_writes_a_valid_empty_file() {
     assert_eq!(f.first_t(), None);
     assert!(f.read_window(Micros(0), Micros(1000)).unwrap().is_empty());
 }
+
+#[test]
+fn direct_chunk_reads_equal_hdf5_reads() {
+    // Odd chunk size, a partial last chunk, windows crossing chunk edges.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("odd.h5");
+    let ev = synthetic(54_321, 7_000_000_000, 11);
+    let opts = DsecWriteOptions {
+        chunk: 1000,
+        ..Default::default()
+    };
+    let mut w = DsecWriter::create(&path, opts).unwrap();
+    w.write(&ev, None).unwrap();
+    w.finish().unwrap();
+    for p in [path, fixture_seq().join("events/left/events.h5")] {
+        let fast = DsecEventFile::open(&p).unwrap();
+        assert!(fast.uses_fast_path());
+        let mut slow = DsecEventFile::open(&p).unwrap();
+        slow.disable_direct_reads();
+        assert!(!slow.uses_fast_path());
+        let t0 = fast.first_t().unwrap().0;
+        for k in 0..60 {
+            let (a, b) = (Micros(t0 - 500 + k * 3_333), Micros(t0 + 1_200 + k * 5_555));
+            assert_eq!(
+                fast.read_window(a, b).unwrap(),
+                slow.read_window(a, b).unwrap()
+            );
+        }
+        let n = fast.len();
+        for (a, b) in [(0, n), (0, 1), (n - 1, n), (999, 1001), (17, n / 2)] {
+            assert_eq!(
+                fast.read_range(a, b).unwrap(),
+                slow.read_range(a, b).unwrap()
+            );
+        }
+    }
+}

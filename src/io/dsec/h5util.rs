@@ -262,7 +262,12 @@ pub(crate) fn open_file(path: &Path, chunk_cache_bytes: usize) -> Result<hdf5::F
         return Err(IoError::os(path, e));
     }
     hdf5::File::with_options()
-        .with_fapl(|p| p.chunk_cache(1021, chunk_cache_bytes, 1.0))
+        // No flock: files are only read, and a lock inherited by a child process of any
+        // thread (HDF5 opens without O_CLOEXEC) would otherwise make opens fail at random.
+        .with_fapl(|p| {
+            p.chunk_cache(1021, chunk_cache_bytes, 1.0)
+                .file_locking(false)
+        })
         .open(path)
         .map_err(|e| {
             h5err(
@@ -464,6 +469,13 @@ impl TempOutput {
 
     pub(crate) fn persist(self) -> Result<(), IoError> {
         let path = self.path;
+        // tempfile creates 0600; outputs are ordinary files.
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let perm = std::fs::Permissions::from_mode(0o644);
+            std::fs::set_permissions(&self.tmp, perm).map_err(|e| IoError::os(&path, e))?;
+        }
         self.tmp
             .persist(&path)
             .map_err(|e| IoError::os(&path, e.error))

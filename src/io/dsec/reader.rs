@@ -1,11 +1,13 @@
 //! Reading DSEC `events.h5`: metadata at open, windowed hyperslab reads through
 //! `ms_to_idx`, and a streaming [`EventSource`].
 
+use super::fastread::{self, Buf, FastColumn};
 use super::h5util::{self, h5err, IntColumn};
 use crate::events::{Events, Micros, SensorSize};
 use crate::io::{EventSource, IoError};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// DSEC's event camera (Prophesee Gen3.1): the size used when the file declares none.
 pub const DSEC_SENSOR: SensorSize = SensorSize::new(640, 480);
@@ -30,6 +32,8 @@ pub struct DsecEventFile {
     first_t: Option<Micros>,
     last_t: Option<Micros>,
     sensor: SensorSize,
+    /// x, y, t, p through direct chunk reads, when all four allow it.
+    fast: Option<[FastColumn; 4]>,
     _file: hdf5::File,
 }
 
@@ -66,6 +70,7 @@ impl DsecEventFile {
         };
         let t_offset = read_t_offset(path, &file)?;
         let ms_to_idx = read_ms_to_idx(path, &file, t.len)?;
+        let fast = fast_columns(path, &file, [&x, &y, &t, &p])?;
         let mut me = Self {
             path: path.to_path_buf(),
             x,
@@ -78,6 +83,7 @@ impl DsecEventFile {
             first_t: None,
             last_t: None,
             sensor: DSEC_SENSOR,
+            fast,
             _file: file,
         };
         let n = me.len();
@@ -154,9 +160,41 @@ impl DsecEventFile {
 
     /// Events with index in `[a, b)`, times absolute.
     pub fn read_range(&self, a: u64, b: u64) -> Result<Events, IoError> {
-        let t = h5util::read_time(&self.path, &self.t, a..b, self.t_offset)?;
-        check_sorted(&self.path, &t, a)?;
-        self.read_xyp(a..b, t)
+        let ev = match &self.fast {
+            Some(f) => {
+                let n = (b - a) as usize;
+                let mut bufs =
+                    [self.x.ty, self.y.ty, self.t.ty, self.p.ty].map(|ty| Buf::new(ty, n));
+                {
+                    let [bx, by, bt, bp] = &mut bufs;
+                    let mut outs = [
+                        bx.bytes_mut(),
+                        by.bytes_mut(),
+                        bt.bytes_mut(),
+                        bp.bytes_mut(),
+                    ];
+                    let jobs = [(&f[0], a..b), (&f[1], a..b), (&f[2], a..b), (&f[3], a..b)];
+                    fastread::read_into(&self.path, &jobs, &mut outs)?;
+                }
+                let [bx, by, bt, bp] = bufs;
+                let path = &self.path;
+                Events {
+                    t: bt.into_time(path, "events/t", a, self.t_offset)?,
+                    x: bx.into_u16(path, "events/x", 0..n, a)?,
+                    y: by.into_u16(path, "events/y", 0..n, a)?,
+                    p: bp.into_polarity(path, "events/p", 0..n, a)?,
+                }
+            }
+            None => {
+                let t = h5util::read_time(&self.path, &self.t, a..b, self.t_offset)?;
+                let x = h5util::read_u16(&self.path, &self.x, a..b)?;
+                let y = h5util::read_u16(&self.path, &self.y, a..b)?;
+                let p = h5util::read_polarity(&self.path, &self.p, a..b)?;
+                Events { x, y, t, p }
+            }
+        };
+        check_sorted(&self.path, &ev.t, a)?;
+        Ok(ev)
     }
 
     /// Whether the file has `events/label` (snowkey's labelled DSEC output).
@@ -172,11 +210,27 @@ impl DsecEventFile {
         }
     }
 
-    fn read_xyp(&self, r: Range<u64>, t: Vec<i64>) -> Result<Events, IoError> {
-        let x = h5util::read_u16(&self.path, &self.x, r.clone())?;
-        let y = h5util::read_u16(&self.path, &self.y, r.clone())?;
-        let p = h5util::read_polarity(&self.path, &self.p, r)?;
-        Ok(Events { x, y, t, p })
+    /// Whether reads go through direct chunk reads with parallel Blosc decoding (every
+    /// column chunked, little-endian, Blosc-only or unfiltered) rather than `H5Dread`.
+    pub fn uses_fast_path(&self) -> bool {
+        self.fast.is_some()
+    }
+
+    /// Read through `H5Dread` from now on (the reference path; for tests and comparisons).
+    pub fn disable_direct_reads(&mut self) {
+        self.fast = None;
+    }
+
+    /// Relative times of events `r` (no offset added).
+    fn read_t_rel(&self, r: Range<u64>) -> Result<Vec<i64>, IoError> {
+        match &self.fast {
+            Some(f) => {
+                let mut buf = Buf::new(self.t.ty, (r.end - r.start) as usize);
+                fastread::read_into(&self.path, &[(&f[2], r.clone())], &mut [buf.bytes_mut()])?;
+                buf.into_time(&self.path, "events/t", r.start, 0)
+            }
+            None => h5util::read_time(&self.path, &self.t, r, 0),
+        }
     }
 
     /// Index of the `ms` entry of `ms_to_idx`, clamped: below 0 gives 0, at or past the
@@ -192,36 +246,44 @@ impl DsecEventFile {
         }
     }
 
-    /// Index range of the half-open absolute window `[t0, t1)`, by the official slicer's
-    /// rule: conservative indices from `ms_to_idx[floor(t0/1000)]` and
-    /// `ms_to_idx[ceil(t1/1000)]` (relative times, clamped), refined on `events/t`.
-    /// Returns the range and the relative times read for it. One extra event is read on
-    /// each side to check that `ms_to_idx` agrees with `events/t`.
-    fn window_indices(&self, t0: Micros, t1: Micros) -> Result<(Range<u64>, Vec<i64>), IoError> {
+    /// The official slicer's conservative look-up for the absolute window `[t0, t1)`:
+    /// relative bounds, `ms_to_idx[floor(t0/1000)]` and `ms_to_idx[ceil(t1/1000)]`
+    /// (clamped). `None` for an empty window or file.
+    fn lookup(&self, t0: Micros, t1: Micros) -> Option<Lookup> {
         if t1 <= t0 || self.is_empty() {
-            return Ok((0..0, Vec::new()));
+            return None;
         }
         let r0 = t0.0.saturating_sub(self.t_offset);
         let r1 = t1.0.saturating_sub(self.t_offset);
         let ms0 = r0.div_euclid(1000);
         let ms1 = r1.div_euclid(1000) + i64::from(r1.rem_euclid(1000) != 0);
-        let (i0, i1) = (
-            self.ms_index(ms0),
-            self.ms_index(ms1).max(self.ms_index(ms0)),
-        );
+        let i0 = self.ms_index(ms0);
+        let i1 = self.ms_index(ms1).max(i0);
+        // One extra event on each side to check ms_to_idx against events/t.
         let lo = i0.saturating_sub(1);
         let hi = (i1 + 1).min(self.len());
-        let mut t = h5util::read_time(&self.path, &self.t, lo..hi, 0)?;
-        check_sorted(&self.path, &t, lo)?;
-        self.check_lookup(&t, lo, i0, ms0)?;
-        self.check_lookup(&t, lo, i1, ms1)?;
-        let inner = &t[(i0 - lo) as usize..(i1 - lo) as usize];
-        let a = inner.partition_point(|&v| v < r0);
-        let b = inner.partition_point(|&v| v < r1).max(a);
-        let skip = (i0 - lo) as usize;
-        t.truncate(skip + b);
-        t.drain(..skip + a);
-        Ok((i0 + a as u64..i0 + b as u64, t))
+        Some(Lookup {
+            r0,
+            r1,
+            ms0,
+            ms1,
+            i0,
+            i1,
+            lo,
+            hi,
+        })
+    }
+
+    /// Check the look-up against the times `t` of events `[lk.lo, lk.hi)` and refine it:
+    /// returns the window's offsets `[a, b)` relative to `lk.i0`.
+    fn refine(&self, lk: &Lookup, t: &[i64]) -> Result<(usize, usize), IoError> {
+        check_sorted(&self.path, t, lk.lo)?;
+        self.check_lookup(t, lk.lo, lk.i0, lk.ms0)?;
+        self.check_lookup(t, lk.lo, lk.i1, lk.ms1)?;
+        let inner = &t[(lk.i0 - lk.lo) as usize..(lk.i1 - lk.lo) as usize];
+        let a = inner.partition_point(|&v| v < lk.r0);
+        let b = inner.partition_point(|&v| v < lk.r1).max(a);
+        Ok((a, b))
     }
 
     /// `ms_to_idx[ms] = i` must hold `t[i - 1] < ms * 1000 <= t[i]` for the events read
@@ -248,18 +310,63 @@ impl DsecEventFile {
         ))
     }
 
-    /// Events with `t0 <= t < t1` (absolute µs). Reads only the hyperslabs needed.
+    /// Events with `t0 <= t < t1` (absolute µs), by the official slicer's rule (see
+    /// `docs/dsec-io.md`). Reads only the chunks the window needs.
     pub fn read_window(&self, t0: Micros, t1: Micros) -> Result<Events, IoError> {
-        let (r, mut t) = self.window_indices(t0, t1)?;
+        let Some(lk) = self.lookup(t0, t1) else {
+            return Ok(Events::new());
+        };
+        let Some(f) = &self.fast else {
+            let r = self.window_range(t0, t1)?;
+            return self.read_range(r.start, r.end);
+        };
+        // One parallel pass: t over [lo, hi), x/y/p over the conservative [i0, i1).
+        let (nt, nc) = ((lk.hi - lk.lo) as usize, (lk.i1 - lk.i0) as usize);
+        let mut bt = Buf::new(self.t.ty, nt);
+        let mut bx = Buf::new(self.x.ty, nc);
+        let mut by = Buf::new(self.y.ty, nc);
+        let mut bp = Buf::new(self.p.ty, nc);
+        {
+            let (c, tr) = (lk.i0..lk.i1, lk.lo..lk.hi);
+            let jobs = [
+                (&f[2], tr),
+                (&f[0], c.clone()),
+                (&f[1], c.clone()),
+                (&f[3], c),
+            ];
+            let mut outs = [
+                bt.bytes_mut(),
+                bx.bytes_mut(),
+                by.bytes_mut(),
+                bp.bytes_mut(),
+            ];
+            fastread::read_into(&self.path, &jobs, &mut outs)?;
+        }
+        let path = &self.path;
+        let mut t = bt.into_time(path, "events/t", lk.lo, 0)?;
+        let (a, b) = self.refine(&lk, &t)?;
+        let skip = (lk.i0 - lk.lo) as usize;
+        t.truncate(skip + b);
+        t.drain(..skip + a);
         for v in &mut t {
             *v += self.t_offset;
         }
-        self.read_xyp(r, t)
+        Ok(Events {
+            x: bx.into_u16(path, "events/x", a..b, lk.i0)?,
+            y: by.into_u16(path, "events/y", a..b, lk.i0)?,
+            t,
+            p: bp.into_polarity(path, "events/p", a..b, lk.i0)?,
+        })
     }
 
     /// Index range `[a, b)` of the window `[t0, t1)` (absolute µs).
     pub fn window_range(&self, t0: Micros, t1: Micros) -> Result<Range<u64>, IoError> {
-        Ok(self.window_indices(t0, t1)?.0)
+        let Some(lk) = self.lookup(t0, t1) else {
+            return Ok(0..0);
+        };
+        let t = self.read_t_rel(lk.lo..lk.hi)?;
+        let (a, b) = self.refine(&lk, &t)?;
+        Ok(lk.i0 + a as u64..lk.i0 + b as u64)
     }
 
     /// A streaming source over all events.
@@ -365,6 +472,19 @@ pub fn grow_to_fit(base: SensorSize, max_x: Option<u16>, max_y: Option<u16>) -> 
     )
 }
 
+/// The conservative look-up of a window (relative times, ms entries, indices).
+#[derive(Debug, Clone, Copy)]
+struct Lookup {
+    r0: i64,
+    r1: i64,
+    ms0: i64,
+    ms1: i64,
+    i0: u64,
+    i1: u64,
+    lo: u64,
+    hi: u64,
+}
+
 fn check_sorted(path: &Path, t: &[i64], base: u64) -> Result<(), IoError> {
     if let Some(i) = t.windows(2).position(|w| w[1] < w[0]) {
         return Err(h5err(
@@ -381,6 +501,24 @@ fn check_sorted(path: &Path, t: &[i64], base: u64) -> Result<(), IoError> {
         ));
     }
     Ok(())
+}
+
+/// Direct-read handles for x, y, t, p, if every one of them allows it.
+fn fast_columns(
+    path: &Path,
+    file: &hdf5::File,
+    cols: [&IntColumn; 4],
+) -> Result<Option<[FastColumn; 4]>, IoError> {
+    if std::env::var_os("SNOWKEY_DSEC_NO_FAST").is_some() {
+        return Ok(None);
+    }
+    let fh = Arc::new(std::fs::File::open(path).map_err(|e| IoError::os(path, e))?);
+    let base = file.userblock();
+    let mk = |c: &IntColumn| FastColumn::try_new(&c.ds, &fh, base, &c.object);
+    Ok(match (mk(cols[0]), mk(cols[1]), mk(cols[2]), mk(cols[3])) {
+        (Some(x), Some(y), Some(t), Some(p)) => Some([x, y, t, p]),
+        _ => None,
+    })
 }
 
 /// `t_offset`: scalar or shape (1,), any integer type; missing means 0.
