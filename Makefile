@@ -5,7 +5,7 @@ SHELL := /bin/bash
 VENV := .venv
 PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
-APT_PACKAGES := libhdf5-dev pkg-config
+APT_PACKAGES := libhdf5-dev pkg-config time
 # ONNX Runtime comes from PyPI's wheel; snowkey loads it dynamically (ort load-dynamic).
 ORT_LIB = $(shell ls $(VENV)/lib/python3*/site-packages/onnxruntime/capi/libonnxruntime.so.* 2>/dev/null | head -n 1)
 export ORT_DYLIB_PATH ?= $(ORT_LIB)
@@ -66,3 +66,14 @@ bench: setup models/vit_dpt_like.onnx
 clean:
 	cargo clean
 	rm -rf $(VENV) $(DEMO_OUT)
+
+# DSEC I/O: peak RSS of a 1e8-event file read in 50 ms windows (several minutes), and the
+# criterion reads/writes next to the Python slicer on the same file (docs/performance.md).
+.PHONY: rss bench-dsec
+rss: setup
+	scripts/dsec_rss.sh
+
+bench-dsec: setup
+	cargo bench --bench dsec_io -- --warm-up-time 1 --measurement-time 3
+	$(PY) scripts/dsec_py_bench.py target/dsec_bench/synth_1e7.h5 --window-ms 50
+	$(PY) scripts/dsec_py_bench.py target/dsec_bench/synth_1e7.h5 --window-ms 1000

@@ -116,5 +116,10 @@ fn writes(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, reads, writes);
+criterion_group! {
+    name = benches;
+    // No plots: the plotters backend finds no font on a headless machine.
+    config = Criterion::default().without_plots();
+    targets = reads, writes
+}
 criterion_main!(benches);

@@ -157,7 +157,7 @@ impl FastColumn {
                 dest.copy_from_slice(&raw);
                 return Ok(());
             }
-            blosc_decode(&raw, dest).map_err(err)
+            super::blosc::decode(&raw, dest).map_err(err)
         })
     }
 }
@@ -167,30 +167,6 @@ thread_local! {
     static RAW: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
     /// A whole decoded chunk, for chunks only partly inside a read.
     static SCRATCH: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
-}
-
-/// Decompress one Blosc buffer into `dest` (exactly its uncompressed size).
-fn blosc_decode(raw: &[u8], dest: &mut [u8]) -> Result<(), String> {
-    let nbytes = dest.len();
-    let mut n: usize = 0;
-    // SAFETY: `raw` is a live buffer of `raw.len()` bytes; validate only reads the header.
-    let ok = unsafe { blosc_src::blosc_cbuffer_validate(raw.as_ptr().cast(), raw.len(), &mut n) };
-    if ok != 0 || n != nbytes {
-        return Err(format!(
-            "not a valid Blosc buffer of {nbytes} bytes (header says {n}; corrupt file)"
-        ));
-    }
-    // SAFETY: validated above that decompressing `raw` gives `nbytes` bytes, and `dest`
-    // holds exactly `nbytes`; blosc_decompress_ctx uses no global state.
-    let got = unsafe {
-        blosc_src::blosc_decompress_ctx(raw.as_ptr().cast(), dest.as_mut_ptr().cast(), nbytes, 1)
-    };
-    if got < 0 || got as usize != nbytes {
-        return Err(format!(
-            "Blosc decompression failed (code {got}; corrupt file)"
-        ));
-    }
-    Ok(())
 }
 
 /// One chunk's share of a read: elements `[lo, hi)` of chunk `c` go to `out`.

@@ -2,6 +2,7 @@
 //! timestamps, exposures, disparity. Windowed reads go through `ms_to_idx` and never load
 //! the whole file. See `docs/dsec-io.md`.
 
+mod blosc;
 mod fastread;
 pub(crate) mod h5util;
 mod reader;
