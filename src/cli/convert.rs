@@ -220,7 +220,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let mut shift: Option<i64> = None;
     while let Some(mut b) = src.next_batch(1 << 20)? {
         n_in += b.len() as u64;
-        if a.time_shift == TimeShift::First {
+        if a.time_shift == TimeShift::First && !b.is_empty() {
             let s = *shift.get_or_insert(b.t[0]);
             for t in &mut b.t {
                 *t -= s;

@@ -294,6 +294,44 @@ fn open_as(
     }
 }
 
+/// Open events held in memory (`path` only labels messages). Formats are sniffed from
+/// the bytes; HDF5 needs a file and is refused. Used by the fuzz targets.
+pub fn open_bytes(
+    path: &Path,
+    bytes: Vec<u8>,
+    opts: &OpenOptions,
+) -> Result<Box<dyn EventSource>, IoError> {
+    let format = match opts.format {
+        Some(f) => f,
+        None => match detect::sniff(&bytes).map_err(|m| IoError::format(path, m))? {
+            detect::Sniffed::Format(f) => f,
+            detect::Sniffed::Hdf5 => {
+                return Err(IoError::Unsupported {
+                    path: path.to_path_buf(),
+                    message: "HDF5 can only be read from a file".into(),
+                })
+            }
+        },
+    };
+    if format == Format::Npz {
+        return npy::open_npz_from(path, std::io::Cursor::new(bytes), &opts.csv, opts.size);
+    }
+    if matches!(
+        format,
+        Format::DsecH5 | Format::EvsnowH5 | Format::MetavisionH5
+    ) {
+        return Err(IoError::Unsupported {
+            path: path.to_path_buf(),
+            message: "HDF5 can only be read from a file".into(),
+        });
+    }
+    let opened = Opened {
+        probe: bytes,
+        rest: Box::new(std::io::empty()),
+    };
+    open_as(path, opened, format, opts)
+}
+
 /// Read a whole event file into memory. Returns the events and the sensor size the file
 /// declares (or that `opts.size` sets).
 pub fn read_all(path: &Path, opts: &OpenOptions) -> Result<(Events, Option<SensorSize>), IoError> {
@@ -398,15 +436,19 @@ impl EventSource for Clip {
         Some(self.size)
     }
     fn next_batch(&mut self, max: usize) -> Result<Option<Events>, IoError> {
-        let Some(mut b) = self.inner.next_batch(max)? else {
-            return Ok(None);
-        };
-        let before = b.len();
-        let (w, h) = (self.size.width, self.size.height);
-        let (xs, ys) = (b.x.clone(), b.y.clone());
-        b.retain_by_index(|i| xs[i] < w && ys[i] < h);
-        self.dropped += (before - b.len()) as u64;
-        Ok(Some(b))
+        loop {
+            let Some(mut b) = self.inner.next_batch(max)? else {
+                return Ok(None);
+            };
+            let before = b.len();
+            let (w, h) = (self.size.width, self.size.height);
+            let (xs, ys) = (b.x.clone(), b.y.clone());
+            b.retain_by_index(|i| xs[i] < w && ys[i] < h);
+            self.dropped += (before - b.len()) as u64;
+            if !b.is_empty() {
+                return Ok(Some(b));
+            }
+        }
     }
     fn dropped(&self) -> u64 {
         self.inner.dropped() + self.dropped

@@ -14,8 +14,8 @@ pub mod npz;
 pub mod prophesee;
 
 pub use dispatch::{
-    create_sink, open_events, read_all, Column, CsvHeader, CsvOptions, DecodeReport, Format,
-    OpenOptions, TimeUnit,
+    create_sink, open_bytes, open_events, read_all, Column, CsvHeader, CsvOptions, DecodeReport,
+    Format, OpenOptions, TimeUnit,
 };
 
 use crate::events::{Events, SensorSize};

@@ -11,7 +11,7 @@ use crate::events::{Events, SensorSize};
 use std::io::{Cursor, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
-pub use super::npz::{open_npz, NpzSink};
+pub use super::npz::{open_npz, open_npz_from, NpzSink};
 
 /// Where t, x, y, p sit in an element: (byte offset, scalar) in the order t, x, y, p.
 #[derive(Debug, Clone)]
@@ -242,6 +242,26 @@ impl EventSource for NpyReader {
     }
 
     fn next_batch(&mut self, max: usize) -> Result<Option<Events>, IoError> {
+        // Skip blocks whose events were all dropped: batches are never empty.
+        loop {
+            match self.next_block(max)? {
+                Some(b) if b.is_empty() => continue,
+                other => return Ok(other),
+            }
+        }
+    }
+
+    fn dropped(&self) -> u64 {
+        self.conv.dropped
+    }
+
+    fn report(&self) -> DecodeReport {
+        self.report.clone()
+    }
+}
+
+impl NpyReader {
+    fn next_block(&mut self, max: usize) -> Result<Option<Events>, IoError> {
         let n = (self.rows - self.row)
             .min(max.max(1) as u64)
             .min(BLOCK_ROWS) as usize;
@@ -276,14 +296,6 @@ impl EventSource for NpyReader {
         self.row += n as u64;
         self.report.dropped_outside = self.conv.dropped;
         Ok(Some(out))
-    }
-
-    fn dropped(&self) -> u64 {
-        self.conv.dropped
-    }
-
-    fn report(&self) -> DecodeReport {
-        self.report.clone()
     }
 }
 

@@ -74,7 +74,17 @@ pub fn open_npz(
     size: Option<SensorSize>,
 ) -> Result<Box<dyn EventSource>, IoError> {
     let f = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
-    let mut zip = zip::ZipArchive::new(f).map_err(|e| zerr(path, e))?;
+    open_npz_from(path, f, opts, size)
+}
+
+/// Open an `.npz` from any seekable reader (`path` labels errors).
+pub fn open_npz_from<R: Read + std::io::Seek>(
+    path: &Path,
+    reader: R,
+    opts: &CsvOptions,
+    size: Option<SensorSize>,
+) -> Result<Box<dyn EventSource>, IoError> {
+    let mut zip = zip::ZipArchive::new(reader).map_err(|e| zerr(path, e))?;
     let names: Vec<String> = zip.file_names().map(str::to_string).collect();
     let mut found: [Option<String>; 4] = Default::default();
     for n in &names {

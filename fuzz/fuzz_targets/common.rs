@@ -1,0 +1,30 @@
+// Shared by the fuzz targets (included with `#[path]`).
+use snowkey::io::EventSource;
+use snowkey::{Events, SensorSize};
+
+/// Sensor size from two input bytes (1..=2048 each side, like the RAW formats allow).
+pub fn size_from(a: u8, b: u8) -> SensorSize {
+    SensorSize::new(1 + (a as u16) * 8, 1 + (b as u16) * 8)
+}
+
+/// Drain a source with a small batch size, checking the EventSource contract.
+pub fn drain(mut src: Box<dyn EventSource>) -> Events {
+    let size = src.sensor_size();
+    let mut all = Events::new();
+    let mut batch = 1 + all.len() % 7;
+    while let Ok(Some(b)) = src.next_batch(batch) {
+        assert!(!b.is_empty(), "empty batch instead of None");
+        assert!(b.len() <= batch, "batch larger than asked");
+        assert_eq!(b.x.len(), b.t.len());
+        assert_eq!(b.y.len(), b.t.len());
+        assert_eq!(b.p.len(), b.t.len());
+        all.extend_from(&b);
+        batch = batch * 3 % 1000 + 1;
+        assert!(all.len() < 50_000_000, "unbounded output");
+    }
+    if let Some(s) = size {
+        assert!(all.validate_inside(s).is_ok(), "event outside the declared sensor");
+    }
+    assert!(all.p.iter().all(|&p| p <= 1));
+    all
+}
