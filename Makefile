@@ -11,6 +11,9 @@ ORT_LIB = $(shell ls $(VENV)/lib/python3*/site-packages/onnxruntime/capi/libonnx
 export ORT_DYLIB_PATH ?= $(ORT_LIB)
 export SNOWKEY_PYTHON := $(abspath $(PY))
 DEMO_OUT ?= demo-out
+# The shared fixtures (data written by other tools) sit next to the repository.
+SNOWKEY_FIXTURES ?= $(firstword $(foreach d,$(CURDIR)/../shared/fixtures $(CURDIR)/../../shared/fixtures /work/shared/fixtures,$(if $(wildcard $(d)/README.md),$(abspath $(d)))))
+export SNOWKEY_FIXTURES
 
 .PHONY: setup apt venv build demo test test-rust test-python lint bench fuzz clean models
 

@@ -10,7 +10,8 @@ use std::path::PathBuf;
 
 fn fixture() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/fixtures/dsec/zurich_synth_00_a/calibration/cam_to_cam.yaml")
+        .join(std::env::var("SNOWKEY_FIXTURES").unwrap_or_else(|_| "../shared/fixtures".into()))
+        .join("dsec/zurich_synth_00_a/calibration/cam_to_cam.yaml")
 }
 
 /// Blob directions (unit vectors in the cam1 frame), spread over the event view.

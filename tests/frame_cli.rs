@@ -251,7 +251,8 @@ fn calibration_errors_name_the_yaml() {
     let (ip, dp, _, _) = random_inputs(dir.path());
     let out = dir.path().join("out");
     let fixture = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/fixtures/dsec/zurich_synth_00_a/calibration/cam_to_cam.yaml");
+        .join(std::env::var("SNOWKEY_FIXTURES").unwrap_or_else(|_| "../shared/fixtures".into()))
+        .join("dsec/zurich_synth_00_a/calibration/cam_to_cam.yaml");
     let text = std::fs::read_to_string(fixture).unwrap();
     let y = dir.path().join("cam_to_cam.yaml");
     std::fs::write(&y, text.replace("  T_10:", "  T_99:")).unwrap();

@@ -61,7 +61,9 @@ fn cache_never_recomputes_and_keys_on_content() {
 }
 
 fn fixture() -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/fixtures/dsec/zurich_synth_00_a")
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(std::env::var("SNOWKEY_FIXTURES").unwrap_or_else(|_| "../shared/fixtures".into()))
+        .join("dsec/zurich_synth_00_a")
 }
 
 #[test]

@@ -10,7 +10,9 @@ fn repo() -> PathBuf {
 }
 
 fn fixture_seq() -> PathBuf {
-    repo().join("../../shared/fixtures/dsec/zurich_synth_00_a")
+    repo()
+        .join(std::env::var("SNOWKEY_FIXTURES").unwrap_or_else(|_| "../shared/fixtures".into()))
+        .join("dsec/zurich_synth_00_a")
 }
 
 fn snowkey() -> Command {
@@ -24,7 +26,9 @@ fn fake_dsec_tree() -> tempfile::TempDir {
     let text = std::fs::read_to_string(repo().join("recipes/dsec-snow.toml")).unwrap();
     std::fs::write(dir.path().join("dsec-snow.toml"), &text).unwrap();
     let r = snowkey::recipe::parse_str(&text, &dir.path().join("dsec-snow.toml")).unwrap();
-    let raw = repo().join("../../shared/fixtures/prophesee/evk3_gen41_evt3.raw");
+    let raw = repo()
+        .join(std::env::var("SNOWKEY_FIXTURES").unwrap_or_else(|_| "../shared/fixtures".into()))
+        .join("prophesee/evk3_gen41_evt3.raw");
     for split in &r.splits {
         for bg in &split.backgrounds {
             if let snowkey::recipe::BackgroundKind::Dsec { dir: d } = &bg.kind {
@@ -228,7 +232,9 @@ fn disjoint_ranges_of_one_file_may_serve_two_splits() {
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("snow.raw");
     std::fs::copy(
-        repo().join("../../shared/fixtures/prophesee/evk3_gen41_evt3.raw"),
+        repo()
+            .join(std::env::var("SNOWKEY_FIXTURES").unwrap_or_else(|_| "../shared/fixtures".into()))
+            .join("prophesee/evk3_gen41_evt3.raw"),
         &rec,
     )
     .unwrap();

@@ -6,7 +6,7 @@ import subprocess
 import pytest
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
-FIXTURES = (REPO / ".." / "shared" / "fixtures").resolve()
+FIXTURES = pathlib.Path(os.environ.get("SNOWKEY_FIXTURES") or (REPO / ".." / "shared" / "fixtures")).resolve()
 
 
 def snowkey_bin() -> str:
