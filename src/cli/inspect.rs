@@ -3,6 +3,8 @@
 
 use anyhow::{bail, Context};
 use snowkey::io::dsec::report::{self, InspectReport};
+use snowkey::io::{open_events, Format, OpenOptions};
+use snowkey::SensorSize;
 use std::path::PathBuf;
 
 #[derive(Debug, clap::Args)]
@@ -12,9 +14,16 @@ pub struct Args {
     /// Print one JSON object instead of the text report.
     #[arg(long)]
     pub json: bool,
-    /// Force the input format instead of detecting it: dsec, evsnow.
+    /// Force the input format instead of detecting it from content: dsec, evsnow, or any
+    /// format `snowkey convert` reads (evt3, evt2, dat, csv, npy, npz).
     #[arg(long, value_name = "F")]
     pub format: Option<String>,
+    /// Sensor width for formats that declare none (RAW without geometry, CSV, NumPy).
+    #[arg(long)]
+    pub width: Option<u16>,
+    /// Sensor height for formats that declare none.
+    #[arg(long)]
+    pub height: Option<u16>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -42,20 +51,35 @@ fn build(args: &Args) -> anyhow::Result<InspectReport> {
     let format = match &args.format {
         Some(f) => f.clone(),
         None if report::is_hdf5(p)? => report::hdf5_kind(p)?.to_string(),
-        None => bail!(
-            "{}: not an HDF5 file; this build's `inspect` reads DSEC events.h5, EVSnow \
-             per-sample .h5 and DSEC sequence folders",
-            p.display()
-        ),
+        None => return inspect_other(args, None),
     };
     Ok(match format.as_str() {
         "dsec" => report::inspect_dsec_file(p)?,
         "evsnow" => report::inspect_evsnow_file(p)?,
-        other => bail!(
-            "{}: unknown --format `{other}` (expected dsec or evsnow)",
-            p.display()
-        ),
+        other => {
+            let f: Format = other
+                .parse()
+                .map_err(|e: String| anyhow::anyhow!("{}: --format: {e}", p.display()))?;
+            inspect_other(args, Some(f))?
+        }
     })
+}
+
+/// Any other codec, through the format dispatch of `io::open_events`.
+fn inspect_other(args: &Args, format: Option<Format>) -> anyhow::Result<InspectReport> {
+    let size = match (args.width, args.height) {
+        (Some(w), Some(h)) => Some(SensorSize::new(w, h)),
+        (None, None) => None,
+        _ => bail!("--width and --height go together"),
+    };
+    let opts = OpenOptions {
+        format,
+        size,
+        ..Default::default()
+    };
+    let mut src = open_events(&args.path, &opts)?;
+    let name = format.map(|f| f.name()).unwrap_or("detected");
+    Ok(report::inspect_source(&args.path, name, src.as_mut())?)
 }
 
 fn opt<T: std::fmt::Display>(v: Option<T>) -> String {
