@@ -5,27 +5,9 @@ use crate::composite::presence::{covered_us, PresenceParams};
 use crate::events::{Events, Micros, SensorSize};
 use serde::{Deserialize, Serialize};
 
-/// How a flake is blended over the hazy image.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Blend {
-    /// `Z = (1 - alpha c) I + alpha c b` (Garg & Nayar).
-    #[default]
-    Over,
-    /// `Z = clip(I + alpha c b, 0, 1)` (the paper's Eq. 9).
-    Additive,
-}
-
-impl std::str::FromStr for Blend {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "over" => Ok(Blend::Over),
-            "additive" => Ok(Blend::Additive),
-            o => Err(format!("unknown blend `{o}` (use `over` or `additive`)")),
-        }
-    }
-}
+/// The blend mode and the occluded luminance are the compositor's (one definition, used
+/// by the event rules and the image side alike).
+pub use crate::composite::rules::{occluded_luminance, Blend};
 
 impl std::fmt::Display for Blend {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -125,15 +107,6 @@ pub fn brightness(l_haze: &Grey, a: f64, light: &SnowLight) -> Result<Grey, Rend
         *v = (light.a_amb * a + light.a_loc * *v).min(1.0);
     }
     Ok(g)
-}
-
-/// The luminance of a fully covered pixel, `L_occ` (§5).
-#[inline]
-pub fn occluded_luminance(l_haze: f64, b: f64, alpha: f64, blend: Blend) -> f64 {
-    match blend {
-        Blend::Over => (1.0 - alpha) * l_haze + alpha * b,
-        Blend::Additive => (l_haze + alpha * b).min(1.0),
-    }
 }
 
 /// Per-pixel covered time of an exposure, from the compositor's presence intervals.
