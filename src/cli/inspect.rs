@@ -51,6 +51,11 @@ fn build(args: &Args) -> anyhow::Result<InspectReport> {
     let format = match &args.format {
         Some(f) => f.clone(),
         None if report::is_hdf5(p)? => report::hdf5_kind(p)?.to_string(),
+        None if has_hdf5_extension(p) => bail!(
+            "{}: not an HDF5 file, although its name says so (the content has no HDF5 \
+             signature; pass --format to read it as another format)",
+            p.display()
+        ),
         None => return inspect_other(args, None),
     };
     Ok(match format.as_str() {
@@ -142,4 +147,10 @@ fn text(r: &InspectReport) -> String {
         line("calibration", opt(q.calibration.clone()));
     }
     s
+}
+
+fn has_hdf5_extension(p: &std::path::Path) -> bool {
+    p.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "h5" | "hdf5" | "hdf"))
 }
