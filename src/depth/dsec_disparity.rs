@@ -13,7 +13,7 @@
 //!    the sky, which has no disparity, stays invalid.
 //! 4. Pixels still invalid are `+inf` (sky / unknown), which the metric rule maps to `d = 1`.
 
-use super::{DepthError, DepthMap, DepthSource};
+use super::{precomputed_for, DepthError, DepthMap, DepthSource};
 use crate::calib::{depth_from_disparity, event_view_homography, map_point, CalibError, CamToCam};
 use crate::io::dsec::read_disparity_png;
 use crate::io::images::Rgb;
@@ -182,16 +182,7 @@ impl DsecDisparityDepth {
 
 impl DepthSource for DsecDisparityDepth {
     fn depth(&self, image: &Rgb) -> Result<DepthMap, DepthError> {
-        if (self.map.width, self.map.height) != image.dims() {
-            return Err(DepthError::Size {
-                path: self.path.clone(),
-                got_w: self.map.width,
-                got_h: self.map.height,
-                want_w: image.width,
-                want_h: image.height,
-            });
-        }
-        Ok(self.map.clone())
+        precomputed_for(&self.path, &self.map, image)
     }
 
     fn kind(&self) -> DepthKind {

@@ -1,7 +1,7 @@
 //! The true depth of synthetic scenes: `<seq>/depth/event/NNNNNN.exr`, one f32 channel
 //! `Z` in metres, in the camRect0 (target) frame, sky = `+inf`.
 
-use super::{DepthError, DepthMap, DepthSource};
+use super::{precomputed_for, DepthError, DepthMap, DepthSource};
 use crate::io::images::{read_exr_z, Rgb};
 use crate::render::{normalised_depth, DepthKind};
 use std::path::{Path, PathBuf};
@@ -54,16 +54,7 @@ impl KnownDepth {
 
 impl DepthSource for KnownDepth {
     fn depth(&self, image: &Rgb) -> Result<DepthMap, DepthError> {
-        if (self.map.width, self.map.height) != image.dims() {
-            return Err(DepthError::Size {
-                path: self.path.clone(),
-                got_w: self.map.width,
-                got_h: self.map.height,
-                want_w: image.width,
-                want_h: image.height,
-            });
-        }
-        Ok(self.map.clone())
+        precomputed_for(&self.path, &self.map, image)
     }
 
     fn kind(&self) -> DepthKind {

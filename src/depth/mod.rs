@@ -122,6 +122,25 @@ pub fn resize_bilinear(
     out
 }
 
+/// A depth map computed ahead of time (known depth, DSEC disparity), served for an image
+/// of the same size; `path` names the map's file in the error.
+fn precomputed_for(
+    path: &std::path::Path,
+    map: &DepthMap,
+    image: &Rgb,
+) -> Result<DepthMap, DepthError> {
+    if (map.width, map.height) != image.dims() {
+        return Err(DepthError::Size {
+            path: path.to_path_buf(),
+            got_w: map.width,
+            got_h: map.height,
+            want_w: image.width,
+            want_h: image.height,
+        });
+    }
+    Ok(map.clone())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
