@@ -1,6 +1,7 @@
 //! Output layouts of a dataset: EVSnow (default) and DSEC-like; EVSnow's voxel grid; the
 //! per-sample `meta/<name>.json`; atomic sample writes.
 
+pub mod dsec;
 pub mod meta;
 pub mod npy;
 pub mod sample;
@@ -24,6 +25,8 @@ pub enum DatasetError {
     Missing { path: PathBuf },
     #[error("{path}: {message}")]
     Invalid { path: PathBuf, message: String },
+    #[error(transparent)]
+    Events(#[from] crate::io::IoError),
 }
 
 impl DatasetError {
@@ -60,5 +63,61 @@ pub mod evsnow {
     }
     pub fn meta(name: &str) -> String {
         format!("meta/{name}.json")
+    }
+}
+
+/// The files of one sample in the recipe's layout (paths relative to the sequence folder).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SampleNames {
+    pub snowy: String,
+    pub gt: String,
+    pub mask: String,
+    pub haze: String,
+    pub depth: String,
+    /// EVSnow: the per-sample events; DSEC-like: the sample's part of the sequence.
+    pub events: String,
+    /// EVSnow only.
+    pub voxel: Option<String>,
+    pub meta: String,
+}
+
+impl SampleNames {
+    pub fn new(layout: crate::recipe::Layout, name: &str) -> Self {
+        match layout {
+            crate::recipe::Layout::Evsnow => Self {
+                snowy: evsnow::masked(name),
+                gt: evsnow::gt(name),
+                mask: evsnow::mask(name),
+                haze: evsnow::haze(name),
+                depth: evsnow::depth(name),
+                events: evsnow::events(name),
+                voxel: Some(evsnow::voxel(name)),
+                meta: evsnow::meta(name),
+            },
+            crate::recipe::Layout::Dsec => Self {
+                snowy: dsec::snowy(name),
+                gt: dsec::gt(name),
+                mask: dsec::mask(name),
+                haze: dsec::haze(name),
+                depth: dsec::depth(name),
+                events: dsec::part(name),
+                voxel: None,
+                meta: dsec::meta(name),
+            },
+        }
+    }
+
+    /// Every file but the meta.
+    pub fn files(&self) -> Vec<&str> {
+        let mut v = vec![
+            self.snowy.as_str(),
+            &self.gt,
+            &self.mask,
+            &self.haze,
+            &self.depth,
+            &self.events,
+        ];
+        v.extend(self.voxel.as_deref());
+        v
     }
 }

@@ -18,6 +18,9 @@ pub struct Manifest {
     pub shard: Option<ShardRef>,
     pub inputs: Vec<InputEntry>,
     pub samples: Vec<SampleEntry>,
+    /// DSEC-like layout: the sequence-level files of every complete sequence.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sequences: Vec<SequenceEntry>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub failures: Vec<FailureEntry>,
 }
@@ -43,6 +46,14 @@ pub struct SampleEntry {
     pub hashes: BTreeMap<String, String>,
 }
 
+/// The sequence-level files of a sequence (DSEC-like layout), with their hashes.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct SequenceEntry {
+    pub split: String,
+    pub sequence: String,
+    pub hashes: BTreeMap<String, String>,
+}
+
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct FailureEntry {
     pub split: String,
@@ -65,6 +76,7 @@ impl Manifest {
         self.inputs.sort();
         self.inputs.dedup();
         self.samples.sort();
+        self.sequences.sort();
         self.failures.sort();
     }
 
@@ -147,6 +159,7 @@ pub fn merge(dir: &Path) -> Result<Manifest, PipelineError> {
         }
         out.inputs.extend(m.inputs);
         out.samples.extend(m.samples);
+        out.sequences.extend(m.sequences);
         out.failures.extend(m.failures);
     }
     out.shard = None;

@@ -7,6 +7,7 @@ pub mod manifest;
 pub mod plan;
 mod run;
 pub mod sample;
+pub mod sequence;
 pub mod snow;
 pub mod sources;
 

@@ -1,12 +1,13 @@
 //! Execution: claim the output folder, skip finished samples (resume), run the rest on a
 //! rayon pool, write the manifest, the splits and the stats.
 
-use super::manifest::{FailureEntry, InputEntry, Manifest, SampleEntry};
+use super::manifest::{FailureEntry, InputEntry, Manifest, SampleEntry, SequenceEntry};
 use super::plan::{self, Plan, SequencePlan};
 use super::sample::{SampleHashes, SampleJob};
 use super::sources::Sources;
 use super::{write_file_atomic, Options, PipelineError, Progress};
-use crate::dataset::{evsnow, sha256_file, SampleMeta};
+use crate::dataset::dsec;
+use crate::dataset::{sha256_file, SampleMeta, SampleNames};
 use crate::recipe::{BackgroundKind, ClipKind, DepthCfg, Layout, Recipe};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -165,8 +166,8 @@ fn seq_dir(out: &Path, s: &SequencePlan) -> PathBuf {
 }
 
 /// A finished sample: its meta exists, is of this recipe, and every hash matches.
-fn finished(dir: &Path, name: &str, recipe_hash: &str) -> Option<SampleHashes> {
-    let mp = dir.join(evsnow::meta(name));
+fn finished(dir: &Path, names: &SampleNames, recipe_hash: &str) -> Option<SampleHashes> {
+    let mp = dir.join(&names.meta);
     let bytes = std::fs::read(&mp).ok()?;
     let meta: SampleMeta = serde_json::from_slice(&bytes).ok()?;
     if meta.recipe_hash != recipe_hash {
@@ -179,26 +180,18 @@ fn finished(dir: &Path, name: &str, recipe_hash: &str) -> Option<SampleHashes> {
     }
     let mut all = meta.hashes.clone();
     all.insert(
-        evsnow::meta(name),
+        names.meta.clone(),
         crate::dataset::sample::sha256_bytes(&bytes),
     );
     Some(all)
 }
 
 /// Remove the files of a sample that has no meta (left by a killed run).
-fn sweep_partial(dir: &Path, name: &str) {
-    if dir.join(evsnow::meta(name)).is_file() {
+fn sweep_partial(dir: &Path, names: &SampleNames) {
+    if dir.join(&names.meta).is_file() {
         return;
     }
-    for rel in [
-        evsnow::masked(name),
-        evsnow::gt(name),
-        evsnow::mask(name),
-        evsnow::haze(name),
-        evsnow::events(name),
-        evsnow::voxel(name),
-        evsnow::depth(name),
-    ] {
+    for rel in names.files() {
         let _ = std::fs::remove_file(dir.join(rel));
     }
 }
@@ -215,13 +208,6 @@ pub fn generate(
     opts: &Options,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Report, PipelineError> {
-    if recipe.layout == Layout::Dsec {
-        return Err(PipelineError::Missing {
-            stage: "output",
-            what: "the DSEC-like output layout is not in this build yet (use layout = \"evsnow\")"
-                .into(),
-        });
-    }
     let clear = check_output(recipe, opts)?;
     let sources = Sources::new(recipe, &opts.out);
     let plan = build_plan(&sources)?;
@@ -243,10 +229,10 @@ pub fn generate(
     let mut pre: Vec<Option<SampleHashes>> = Vec::with_capacity(tasks.len());
     for (s, j) in &tasks {
         let dir = seq_dir(&opts.out, s);
-        let name = &s.samples[*j].name;
-        sweep_partial(&dir, name);
+        let names = SampleNames::new(recipe.layout, &s.samples[*j].name);
+        sweep_partial(&dir, &names);
         let f = if opts.resume {
-            finished(&dir, name, &recipe.hash)
+            finished(&dir, &names, &recipe.hash)
         } else {
             None
         };
@@ -332,10 +318,14 @@ pub fn generate(
         snowkey_version: crate::VERSION.to_string(),
         recipe_hash: recipe.hash.clone(),
         recipe_name: recipe.name.clone(),
-        layout: "evsnow".into(),
+        layout: match recipe.layout {
+            Layout::Evsnow => "evsnow".into(),
+            Layout::Dsec => "dsec".into(),
+        },
         shard: opts.shard,
         inputs: input_entries(&sources, &seqs)?,
         samples: Vec::new(),
+        sequences: Vec::new(),
         failures: Vec::new(),
     };
     let (mut generated, mut skipped) = (0, 0);
@@ -351,6 +341,10 @@ pub fn generate(
             }
             Outcome::Failed(f) => manifest.failures.push(f),
         }
+    }
+    if recipe.layout == Layout::Dsec {
+        progress(Progress::Finishing("sequence files".into()));
+        finish_sequences(&sources, &seqs, &opts.out, opts.jobs, &mut manifest)?;
     }
     manifest.normalise();
     let failures = manifest.failures.clone();
@@ -368,6 +362,60 @@ pub fn generate(
         manifest: mpath,
         stats,
     })
+}
+
+/// DSEC-like layout: the sequence step of every sequence of the shard whose samples are
+/// all complete (in parallel, one task per sequence); the others lose their sequence files.
+fn finish_sequences(
+    sources: &Sources,
+    seqs: &[&SequencePlan],
+    out: &Path,
+    jobs: usize,
+    manifest: &mut Manifest,
+) -> Result<(), PipelineError> {
+    let mut done: BTreeMap<(&str, &str), BTreeMap<String, SampleHashes>> = BTreeMap::new();
+    for e in &manifest.samples {
+        done.entry((&e.split, &e.sequence))
+            .or_default()
+            .insert(e.name.clone(), e.hashes.clone());
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()
+        .map_err(|e| PipelineError::Stage(format!("thread pool: {e}")))?;
+    let results: Vec<_> = pool.install(|| {
+        seqs.par_iter()
+            .map(|s| {
+                let dir = seq_dir(out, s);
+                let hashes = done.get(&(s.split.as_str(), s.name.as_str()));
+                let complete = hashes.is_some_and(|h| h.len() == s.samples.len());
+                match hashes.filter(|_| complete) {
+                    Some(h) => super::sequence::finish(sources, s, &dir, h).map(Some),
+                    None => {
+                        super::sequence::invalidate(&dir);
+                        Ok(None)
+                    }
+                }
+            })
+            .collect()
+    });
+    for (s, r) in seqs.iter().zip(results) {
+        match r {
+            Ok(Some(hashes)) => manifest.sequences.push(SequenceEntry {
+                split: s.split.clone(),
+                sequence: s.name.clone(),
+                hashes,
+            }),
+            Ok(None) => {}
+            Err(e) => manifest.failures.push(FailureEntry {
+                split: s.split.clone(),
+                sequence: s.name.clone(),
+                name: dsec::RECORD.into(),
+                error: format!("sequence files: {e}"),
+            }),
+        }
+    }
+    Ok(())
 }
 
 /// Generate the synthetic scenes the shard needs (once each; cached in the output).

@@ -7,7 +7,7 @@ use super::sources::{BackgroundData, Sources as InputSources};
 use super::PipelineError;
 use crate::composite::{self, CompositeParams, Frame, ThinningKey, LABEL_BACKGROUND};
 use crate::dataset::meta::*;
-use crate::dataset::{evsnow, evsnow_voxel, npy, SampleStage};
+use crate::dataset::{evsnow_voxel, npy, SampleNames, SampleStage};
 use crate::events::{Events, Micros, SensorSize};
 use crate::io::images::{self, Rgb};
 use crate::recipe::{DepthCfg, Recipe};
@@ -192,43 +192,31 @@ impl SampleJob<'_> {
         crash_after: Option<usize>,
     ) -> Result<SampleHashes, PipelineError> {
         let r = self.render()?;
-        let name = &self.sample.name;
+        let n = SampleNames::new(self.recipe().layout, &self.sample.name);
         let mut st = SampleStage::new(work)?;
         let size = SensorSize::new(r.gt.width as u16, r.gt.height as u16);
-        images::write_rgb8(&st.path(&evsnow::masked(name))?, &r.snowy)?;
-        images::write_rgb8(&st.path(&evsnow::gt(name))?, &r.gt)?;
-        images::write_grey8_raw(
-            &st.path(&evsnow::mask(name))?,
-            r.gt.width,
-            r.gt.height,
-            &r.mask,
-        )?;
-        images::write_rgb8(&st.path(&evsnow::haze(name))?, &r.hazy)?;
-        images::write_exr_z(
-            &st.path(&evsnow::depth(name))?,
-            r.gt.width,
-            r.gt.height,
-            &r.depth,
-        )?;
-        crate::io::evsnow_h5::write_evsnow_h5(
-            &st.path(&evsnow::events(name))?,
-            &r.events,
-            Some(&r.labels),
-        )?;
-        let vox = evsnow_voxel(&r.events, size);
-        let vp = st.path(&evsnow::voxel(name))?;
-        let shape = [
-            size.height as usize,
-            size.width as usize,
-            crate::dataset::voxel::BINS,
-        ];
-        std::fs::write(&vp, npy::npy_f32_bytes(&shape, &vox))
-            .map_err(|e| PipelineError::Dataset(crate::dataset::DatasetError::io(&vp, e)))?;
+        images::write_rgb8(&st.path(&n.snowy)?, &r.snowy)?;
+        images::write_rgb8(&st.path(&n.gt)?, &r.gt)?;
+        images::write_grey8_raw(&st.path(&n.mask)?, r.gt.width, r.gt.height, &r.mask)?;
+        images::write_rgb8(&st.path(&n.haze)?, &r.hazy)?;
+        images::write_exr_z(&st.path(&n.depth)?, r.gt.width, r.gt.height, &r.depth)?;
+        crate::io::evsnow_h5::write_evsnow_h5(&st.path(&n.events)?, &r.events, Some(&r.labels))?;
+        if let Some(v) = &n.voxel {
+            let vox = evsnow_voxel(&r.events, size);
+            let vp = st.path(v)?;
+            let shape = [
+                size.height as usize,
+                size.width as usize,
+                crate::dataset::voxel::BINS,
+            ];
+            std::fs::write(&vp, npy::npy_f32_bytes(&shape, &vox))
+                .map_err(|e| PipelineError::Dataset(crate::dataset::DatasetError::io(&vp, e)))?;
+        }
         let hashes = st.hashes()?;
         let meta = self.meta(&r, hashes.clone())?;
         let bytes =
             serde_json::to_vec_pretty(&meta).map_err(|e| PipelineError::Stage(e.to_string()))?;
-        let meta_rel = evsnow::meta(name);
+        let meta_rel = n.meta;
         st.commit(seq_dir, &meta_rel, &bytes, crash_after)?;
         let mut all = hashes;
         all.insert(meta_rel, crate::dataset::sample::sha256_bytes(&bytes));

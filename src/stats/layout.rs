@@ -265,7 +265,9 @@ fn scan_dsec(
             events: if ev.is_file() {
                 EventsRef::Sequence {
                     path: ev.clone(),
-                    frame_index: n.parse().unwrap_or(i),
+                    // Row i of the sequence files: DSEC pairs the sorted images with the
+                    // lines of the timestamp files (names need not start at 000000).
+                    frame_index: i,
                     exposures: exposures.clone(),
                 }
             } else {

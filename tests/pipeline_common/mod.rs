@@ -1,0 +1,138 @@
+//! Helpers of the `generate` tests: a fixture recipe over the shared DSEC fixture, running
+//! the binary, and comparing output trees byte for byte.
+#![allow(dead_code)]
+
+use assert_cmd::Command;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+pub fn fixture_seq() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join(std::env::var("SNOWKEY_FIXTURES").unwrap_or_else(|_| "../shared/fixtures".into()))
+        .join("dsec/zurich_synth_00_a")
+}
+
+pub const RECIPE: &str = r#"version = 1
+name = "fixture"
+seed = 3
+[splits.train]
+sequences = 2
+frames_per_sequence = 2
+[splits.test]
+sequences = 1
+frames_per_sequence = 2
+[background]
+source = "dsec"
+root = "seqs"
+[background.sequences]
+train = ["zurich_synth_00_a"]
+test = ["zurich_synth_00_b"]
+[snow]
+source = "simulated"
+[snow.simulator]
+clips = { train = 1, test = 1 }
+width = 320
+height = 240
+duration_ms = 300
+flakes = 40.0
+[augment]
+density = { choice = { values = [1, 2] } }
+speed = { uniform = { min = 0.8, max = 1.2 } }
+rotation_deg = { uniform = { min = -5.0, max = 5.0 } }
+[depth]
+source = "dsec-disparity"
+"#;
+
+/// A tempdir with the recipe and two DSEC-named symlinks to the fixture.
+pub fn setup(text: &str) -> tempfile::TempDir {
+    let d = tempfile::tempdir().unwrap();
+    std::fs::create_dir(d.path().join("seqs")).unwrap();
+    for n in ["zurich_synth_00_a", "zurich_synth_00_b"] {
+        std::os::unix::fs::symlink(fixture_seq(), d.path().join("seqs").join(n)).unwrap();
+    }
+    std::fs::write(d.path().join("r.toml"), text).unwrap();
+    d
+}
+
+/// Run `snowkey generate r.toml ARGS` in `dir` with extra env; (success, stdout, stderr).
+pub fn run(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> (bool, String, String) {
+    let mut c = Command::cargo_bin("snowkey").unwrap();
+    c.current_dir(dir).args(["generate", "r.toml"]).args(args);
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    let o = c.output().unwrap();
+    let s = |b: &[u8]| String::from_utf8_lossy(b).into_owned();
+    (o.status.success(), s(&o.stdout), s(&o.stderr))
+}
+
+/// Run and require success; returns stdout.
+pub fn ok(dir: &Path, args: &[&str]) -> String {
+    let (good, out, err) = run(dir, args, &[]);
+    assert!(good, "generate {args:?} failed: {err}");
+    out
+}
+
+/// Run and require failure; returns stderr.
+pub fn fails(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> String {
+    let (good, _, err) = run(dir, args, env);
+    assert!(!good, "generate {args:?} should fail");
+    err
+}
+
+/// Every file under `root` (except the working state in `.snowkey/`) with its bytes.
+pub fn tree(root: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            let rel = p.strip_prefix(root).unwrap().to_string_lossy().into_owned();
+            if rel.starts_with(".snowkey") {
+                continue;
+            }
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.insert(rel, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    out
+}
+
+/// Byte-identical trees. The one allowed difference: `stats/` reports name the dataset
+/// folder as it was given (`j1/ds` vs `j2/ds`), so there the given path is blanked first.
+pub fn assert_same(a: &Path, b: &Path) {
+    let norm = |root: &Path| {
+        let mut t = tree(root);
+        let given = root
+            .strip_prefix(root.parent().unwrap().parent().unwrap())
+            .unwrap();
+        let given = given.to_string_lossy().into_owned();
+        for (k, v) in t.iter_mut() {
+            if k.starts_with("stats/") {
+                if let Ok(text) = String::from_utf8(v.clone()) {
+                    *v = text.replace(&given, "<dataset>").into_bytes();
+                }
+            }
+        }
+        t
+    };
+    let (ta, tb) = (norm(a), norm(b));
+    let ka: Vec<_> = ta.keys().collect();
+    let kb: Vec<_> = tb.keys().collect();
+    assert_eq!(ka, kb, "file lists differ");
+    for (k, v) in &ta {
+        assert!(
+            v == &tb[k],
+            "{k} differs between {} and {}",
+            a.display(),
+            b.display()
+        );
+    }
+}
+
+pub fn samples_in(root: &Path) -> usize {
+    tree(root).keys().filter(|k| k.contains("/meta/")).count()
+}

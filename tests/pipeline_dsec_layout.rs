@@ -1,0 +1,222 @@
+//! `[output] layout = "dsec"` (spec/dataset.md): byte-identical for any --jobs and any
+//! sharding, resumable after a kill, sequence files rebuilt when tampered with, the
+//! sequence's events.h5 equal to the samples' windows by the overlap rule, identity
+//! calibration, and `snowkey inspect` reading the sequence folder.
+
+mod pipeline_common;
+use pipeline_common::*;
+
+use assert_cmd::Command;
+use snowkey::dataset::dsec;
+use snowkey::io::dsec::DsecEventFile;
+use snowkey::io::evsnow_h5::EvsnowH5Reader;
+use snowkey::Micros;
+use std::path::Path;
+
+/// The fixture recipe in the DSEC-like layout.
+fn recipe() -> String {
+    format!("{RECIPE}[output]\nlayout = \"dsec\"\n")
+}
+
+/// Fixed 80 ms windows ending at the frame time: frames are 50 ms apart, so they overlap.
+fn overlapping() -> String {
+    format!(
+        "{}[sampling]\nwindow = \"fixed\"\nwindow_ms = 80.0\n",
+        recipe()
+    )
+}
+
+fn seq_dirs(root: &Path) -> Vec<std::path::PathBuf> {
+    let mut v = Vec::new();
+    for split in ["train", "test"] {
+        for e in std::fs::read_dir(root.join(split)).unwrap() {
+            v.push(e.unwrap().path());
+        }
+    }
+    v.sort();
+    v
+}
+
+#[test]
+fn dsec_layout_is_identical_for_jobs_and_shards_and_inspectable() {
+    let d = setup(&recipe());
+    ok(d.path(), &["--out", "j1/ds", "--jobs", "1"]);
+    ok(d.path(), &["--out", "j2/ds", "--jobs", "2"]);
+    let j1 = d.path().join("j1/ds");
+    assert_eq!(samples_in(&j1), 6);
+    assert_same(&j1, &d.path().join("j2/ds"));
+    let m: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(j1.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(m["layout"], "dsec");
+    assert_eq!(m["sequences"].as_array().unwrap().len(), 3);
+    // Two shards, copied together and merged, equal the single run.
+    ok(
+        d.path(),
+        &["--out", "s0/ds", "--shard", "0/2", "--jobs", "2"],
+    );
+    ok(
+        d.path(),
+        &["--out", "s1/ds", "--shard", "1/2", "--jobs", "1"],
+    );
+    let merged = d.path().join("merged/ds");
+    for src in ["s0/ds", "s1/ds"] {
+        for (k, v) in tree(&d.path().join(src)) {
+            let p = merged.join(&k);
+            std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+            if let Ok(old) = std::fs::read(&p) {
+                assert_eq!(old, v, "{k} of {src} conflicts with the other shard");
+            }
+            std::fs::write(p, v).unwrap();
+        }
+    }
+    ok(d.path(), &["--out", "merged/ds", "--merge-manifests"]);
+    for f in ["manifest.shard-0-of-2.json", "manifest.shard-1-of-2.json"] {
+        std::fs::remove_file(merged.join(f)).unwrap();
+    }
+    assert_same(&j1, &merged);
+    // `snowkey inspect` reads each sequence folder as a DSEC sequence.
+    for dir in seq_dirs(&j1) {
+        let o = Command::cargo_bin("snowkey")
+            .unwrap()
+            .args(["inspect", "--json"])
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let rec: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("sequence.json")).unwrap()).unwrap();
+        assert_eq!(r["format"], "dsec-sequence");
+        assert_eq!(r["events"], rec["events"]);
+        assert!(r["events"].as_u64().unwrap() > 1000);
+        assert_eq!(r["sequence"]["exposures"].as_array().unwrap().len(), 2);
+        assert_eq!(r["sequence"]["rectify_map"], "events/left/rectify_map.h5");
+    }
+}
+
+/// Sequence events = concatenation of each part's `[c0, c1)` (the overlap rule), labels too.
+fn check_sequence_events(dir: &Path) -> usize {
+    let mut metas = Vec::new();
+    for e in std::fs::read_dir(dir.join("meta")).unwrap() {
+        let m: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(e.unwrap().path()).unwrap()).unwrap();
+        metas.push(m);
+    }
+    metas.sort_by_key(|m| m["window"]["t0"].as_i64().unwrap());
+    let windows: Vec<(Micros, Micros)> = metas
+        .iter()
+        .map(|m| {
+            let w = &m["window"];
+            (
+                Micros(w["t0"].as_i64().unwrap()),
+                Micros(w["t1"].as_i64().unwrap()),
+            )
+        })
+        .collect();
+    let f = DsecEventFile::open(dir.join(dsec::EVENTS)).unwrap();
+    assert_eq!(f.t_offset(), windows[0].0 .0);
+    let all = f.read_range(0, f.len()).unwrap();
+    let labels = f.read_labels(0, f.len()).unwrap().expect("events/label");
+    let (mut t, mut l) = (Vec::new(), Vec::new());
+    let mut overlaps = 0;
+    for (m, c) in metas.iter().zip(dsec::contributions(&windows)) {
+        let name = m["name"].as_str().unwrap();
+        let (ev, lab) = EvsnowH5Reader::open(dir.join(dsec::part(name)))
+            .unwrap()
+            .read_all()
+            .unwrap();
+        let r = ev.window_range(c.0, c.1);
+        overlaps += (r.start > 0) as usize;
+        t.extend_from_slice(&ev.t[r.clone()]);
+        l.extend_from_slice(&lab.unwrap()[r]);
+    }
+    assert_eq!(
+        all.t,
+        t,
+        "{}: events.h5 is not the union by the rule",
+        dir.display()
+    );
+    assert_eq!(labels, l);
+    overlaps
+}
+
+#[test]
+fn sequence_events_follow_the_overlap_rule_and_calibration_is_identity() {
+    let d = setup(&overlapping());
+    ok(d.path(), &["--out", "o", "--no-stats"]);
+    let mut overlaps = 0;
+    for dir in seq_dirs(&d.path().join("o")) {
+        overlaps += check_sequence_events(&dir);
+        let cal =
+            snowkey::calib::CamToCam::from_file(&dir.join("calibration/cam_to_cam.yaml")).unwrap();
+        let h = snowkey::calib::event_view_homography(&cal).unwrap();
+        assert!((h - nalgebra::Matrix3::identity()).abs().max() < 1e-12);
+        assert_eq!(cal.cam0, cal.cam1);
+        assert_eq!(cal.cam0.fx, cal.cam_rect0.fx);
+        let map = snowkey::io::dsec::read_rectify_map(dir.join(dsec::RECTIFY_MAP)).unwrap();
+        assert_eq!(map, snowkey::io::dsec::RectifyMap::identity(map.size));
+        let ts = std::fs::read_to_string(dir.join(dsec::TIMESTAMPS)).unwrap();
+        let snowy = std::fs::read_dir(dir.join("images/left/snowy"))
+            .unwrap()
+            .count();
+        assert_eq!(ts.lines().count(), snowy);
+    }
+    assert!(overlaps > 0, "the recipe should make windows overlap");
+}
+
+#[test]
+fn dsec_layout_resumes_after_a_kill_and_rebuilds_tampered_sequence_files() {
+    let d = setup(&recipe());
+    ok(d.path(), &["--out", "full", "--jobs", "1", "--no-stats"]);
+    fails(
+        d.path(),
+        &["--out", "cut", "--jobs", "1", "--no-stats"],
+        &[("SNOWKEY_CRASH_AT", "3")],
+    );
+    let cut = d.path().join("cut");
+    let t = tree(&cut);
+    assert_eq!(t.keys().filter(|k| k.contains("/meta/")).count(), 3);
+    assert!(
+        !t.keys().any(|k| k.ends_with("events/left/events.h5")),
+        "no sequence file before all its samples exist"
+    );
+    let out = ok(
+        d.path(),
+        &["--out", "cut", "--resume", "--jobs", "2", "--no-stats"],
+    );
+    assert!(out.contains("3 generated, 3 already complete"), "{out}");
+    assert_same(&d.path().join("full"), &cut);
+    // A damaged sequence file is rebuilt without regenerating any sample.
+    let ev = seq_dirs(&cut)[0].join(dsec::EVENTS);
+    std::fs::write(&ev, b"garbage").unwrap();
+    let out = ok(d.path(), &["--out", "cut", "--resume", "--no-stats"]);
+    assert!(out.contains("0 generated, 6 already complete"), "{out}");
+    assert_same(&d.path().join("full"), &cut);
+    // A lost sample part regenerates that sample, then the sequence.
+    let dir = &seq_dirs(&cut)[1];
+    let part = std::fs::read_dir(dir.join("events/left/samples"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    std::fs::remove_file(part).unwrap();
+    let out = ok(d.path(), &["--out", "cut", "--resume", "--no-stats"]);
+    assert!(out.contains("1 generated, 5 already complete"), "{out}");
+    assert_same(&d.path().join("full"), &cut);
+}
+
+#[test]
+fn an_incomplete_sequence_has_no_sequence_files() {
+    let d = setup(&recipe());
+    let env = [("SNOWKEY_FAIL_SAMPLE", "zurich_synth_00_b_s000/000002")];
+    fails(d.path(), &["--out", "f", "--no-stats"], &env);
+    let seq = d.path().join("f/test/zurich_synth_00_b_s000");
+    assert!(seq.join("meta/000001.json").is_file());
+    for f in [dsec::EVENTS, dsec::TIMESTAMPS, dsec::RECORD] {
+        assert!(!seq.join(f).exists(), "{f} of an incomplete sequence");
+    }
+    let out = ok(d.path(), &["--out", "f", "--resume", "--no-stats"]);
+    assert!(out.contains("1 generated, 5 already complete"), "{out}");
+    assert!(seq.join(dsec::EVENTS).is_file());
+}
