@@ -9,7 +9,9 @@ use criterion::measurement::{Measurement, ValueFormatter, WallTime};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use snowkey::composite::{composite, CompositeParams, Frame};
+use snowkey::composite::{
+    composite, composite_into, CompositeParams, Composited, Compositor, Frame,
+};
 use snowkey::simulate::{simulate_snow_to_events, SnowParams};
 use snowkey::{Events, Micros, SensorSize};
 use std::sync::OnceLock;
@@ -70,8 +72,10 @@ fn background_edges(n: usize, span_us: i64, seed: u64) -> Events {
     let mut edges: Vec<Edge> = (0..64).map(|_| new_edge(&mut r)).collect();
     let mut ev = Events::with_capacity(n);
     let dt = span_us as f64 / n as f64;
-    for i in 0..n {
-        let t = (i as f64 * dt) as i64;
+    let mut i = 0usize;
+    while ev.len() < n {
+        let t = (ev.len() as f64 * dt) as i64;
+        i += 1;
         if r.random_bool(0.05) {
             ev.push(
                 r.random_range(0..W),
@@ -99,13 +103,14 @@ fn background_edges(n: usize, span_us: i64, seed: u64) -> Events {
 }
 
 /// Snow from the snowfall simulator (`snowkey simulate snow`) on the 640 x 480 sensor:
-/// density chosen for about 1 M events/s, truncated to `n` events.
+/// density 12 gives 4.55 M events in 4 s (seed 2), truncated to `n` events (the first
+/// 3.5 s of the snowfall).
 fn snowfall(n: usize, span_us: i64, seed: u64) -> Events {
     let p = SnowParams {
         size: SensorSize::new(W, H),
         duration: Micros(span_us),
         seed,
-        density: 42.0 * scale(),
+        density: 12.0 * scale(),
         ..SnowParams::default()
     };
     let mut ev = simulate_snow_to_events(&p).expect("snowfall simulation");
@@ -217,10 +222,20 @@ fn n_snow() -> usize {
 
 fn data() -> &'static Data {
     static DATA: OnceLock<Data> = OnceLock::new();
-    DATA.get_or_init(|| Data {
-        bg: background_edges(n_bg(), SPAN_US, 1),
-        snow: snowfall(n_snow(), SPAN_US, 2),
-        frame: frame(),
+    DATA.get_or_init(|| {
+        let d = Data {
+            bg: background_edges(n_bg(), SPAN_US, 1),
+            snow: snowfall(n_snow(), SPAN_US, 2),
+            frame: frame(),
+        };
+        eprintln!(
+            "data: {} background + {} snow events (snow spans {:?}..{:?} us)",
+            d.bg.len(),
+            d.snow.len(),
+            d.snow.t.first(),
+            d.snow.t.last()
+        );
+        d
     })
 }
 
@@ -242,6 +257,15 @@ fn group<M: Measurement>(c: &mut Criterion<M>, name: &str, naive: bool) {
     g.throughput(Throughput::Elements((d.bg.len() + d.snow.len()) as u64));
     g.bench_function("in_memory", |b| {
         b.iter(|| composite(&d.bg, &d.snow, &d.frame, &p).unwrap().len())
+    });
+    // The same with the compositor and the output buffers made once and reused.
+    let mut c = Compositor::new(&d.frame, &p, d.snow.len()).unwrap();
+    let mut out = Composited::default();
+    g.bench_function("in_memory_reused", |b| {
+        b.iter(|| {
+            composite_into(&mut c, &d.bg, &d.snow, &mut out).unwrap();
+            out.len()
+        })
     });
     g.throughput(Throughput::Elements((du.bg.len() + du.snow.len()) as u64));
     g.bench_function("in_memory_uniform_bg", |b| {

@@ -1,10 +1,11 @@
 //! The hot loop of the compositor: one merge pass over decided background events and the
 //! held snow events, with per-pixel state arrays and branch-free output writes.
 
-use super::presence::{SnowTrack, NO_PAIR};
+use super::presence::SnowTrack;
 use super::rules::{ThinningStream, INVERT, KEEP};
 use super::{Composited, Counts, LABEL_BACKGROUND, LABEL_SNOW};
 use crate::events::Events;
+use std::mem::MaybeUninit;
 
 /// Per-pixel state and per-pixel rules.
 #[derive(Debug)]
@@ -43,75 +44,85 @@ fn rel(v: i64, origin: i64) -> i32 {
         .clamp(i32::MIN as i64, i32::MAX as i64) as i32
 }
 
-/// Global snow indices: next window interval to apply, next ON..OFF interval, next to emit.
+/// Global snow indices: next occluded interval to apply, next event to emit.
 #[derive(Debug, Default, Clone, Copy)]
 pub(super) struct Cursor {
-    pub window: u64,
-    pub pair: u64,
+    pub apply: u64,
     pub emit: u64,
 }
 
-/// Mutable output slices, pre-sized; events are written at `k` and `k` advances on keep.
+/// Output columns being appended to: every event is written at slot `k` and `k` advances
+/// when it is kept (branch-free). The columns are the vectors' spare capacity, so nothing
+/// is zero-filled first; slots `0..k` are always written.
 struct Out<'a> {
-    x: &'a mut [u16],
-    y: &'a mut [u16],
-    t: &'a mut [i64],
-    p: &'a mut [u8],
-    l: &'a mut [u8],
+    x: &'a mut [MaybeUninit<u16>],
+    y: &'a mut [MaybeUninit<u16>],
+    t: &'a mut [MaybeUninit<i64>],
+    p: &'a mut [MaybeUninit<u8>],
+    l: &'a mut [MaybeUninit<u8>],
+    k: usize,
 }
 
 impl Out<'_> {
     #[inline(always)]
-    fn put(&mut self, k: usize, x: u16, y: u16, t: i64, p: u8, l: u8) {
-        self.x[k] = x;
-        self.y[k] = y;
-        self.t[k] = t;
-        self.p[k] = p;
-        self.l[k] = l;
+    fn put(&mut self, x: u16, y: u16, t: i64, p: u8, l: u8, keep: bool) {
+        let k = self.k;
+        self.x[k].write(x);
+        self.y[k].write(y);
+        self.t[k].write(t);
+        self.p[k].write(p);
+        self.l[k].write(l);
+        self.k = k + keep as usize;
     }
 }
 
-/// Grow the output by `extra` slots; returns the previous length.
-fn grow(out: &mut Composited, extra: usize) -> usize {
-    let n = out.labels.len();
-    let m = n + extra;
-    out.events.x.resize(m, 0);
-    out.events.y.resize(m, 0);
-    out.events.t.resize(m, 0);
-    out.events.p.resize(m, 0);
-    out.labels.resize(m, 0);
-    n
-}
-
-fn truncate(out: &mut Composited, k: usize) {
-    out.events.x.truncate(k);
-    out.events.y.truncate(k);
-    out.events.t.truncate(k);
-    out.events.p.truncate(k);
-    out.labels.truncate(k);
-}
-
-fn slices(out: &mut Composited) -> Out<'_> {
-    Out {
-        x: &mut out.events.x,
-        y: &mut out.events.y,
-        t: &mut out.events.t,
-        p: &mut out.events.p,
-        l: &mut out.labels,
+/// Run `f` with room for `extra` more events at the end of `out`; what it puts is appended.
+fn append<R>(out: &mut Composited, extra: usize, f: impl FnOnce(&mut Out<'_>) -> R) -> R {
+    let ev = &mut out.events;
+    ev.x.reserve(extra);
+    ev.y.reserve(extra);
+    ev.t.reserve(extra);
+    ev.p.reserve(extra);
+    out.labels.reserve(extra);
+    let n = ev.t.len();
+    debug_assert!(ev.x.len() == n && ev.y.len() == n && ev.p.len() == n);
+    debug_assert!(out.labels.len() == n);
+    let mut o = Out {
+        x: &mut ev.x.spare_capacity_mut()[..extra],
+        y: &mut ev.y.spare_capacity_mut()[..extra],
+        t: &mut ev.t.spare_capacity_mut()[..extra],
+        p: &mut ev.p.spare_capacity_mut()[..extra],
+        l: &mut out.labels.spare_capacity_mut()[..extra],
+        k: 0,
+    };
+    let r = f(&mut o);
+    let k = o.k;
+    // SAFETY: `Out::put` writes slot `k` of all five columns before `k` can advance past
+    // it, so slots `0..k` of each column's spare capacity are initialised, and `k <= extra`
+    // (slot indices are bounds-checked against the `extra`-long slices), within the
+    // capacity reserved above.
+    unsafe {
+        ev.x.set_len(ev.x.len() + k);
+        ev.y.set_len(ev.y.len() + k);
+        ev.t.set_len(ev.t.len() + k);
+        ev.p.set_len(ev.p.len() + k);
+        out.labels.set_len(out.labels.len() + k);
     }
+    r
 }
 
 impl PixelState {
-    /// Refractory filter, contrast rule and polarity of held snow event `i`, written at `k`.
+    /// Back to the initial state (no interval applied, no snow seen).
+    pub fn reset(&mut self) {
+        self.occ_end.fill(i32::MIN);
+        self.origin = None;
+        self.active.fill(0);
+        self.refr_last.fill(i64::MIN);
+    }
+
+    /// Refractory filter, contrast rule and polarity of held snow event `i`.
     #[inline(always)]
-    fn emit_snow(
-        &mut self,
-        tr: &SnowTrack,
-        i: usize,
-        o: &mut Out<'_>,
-        k: usize,
-        c: &mut Counts,
-    ) -> usize {
+    fn emit_snow(&mut self, tr: &SnowTrack, i: usize, o: &mut Out<'_>, c: &mut Counts) {
         let (x, y, t, p) = (tr.x[i], tr.y[i], tr.t[i], tr.p[i]);
         let px = y as usize * self.width + x as usize;
         if self.refractory > 0 {
@@ -119,17 +130,16 @@ impl PixelState {
             if *slot != i64::MIN && t.saturating_sub(*slot) < self.refractory {
                 c.snow_refractory += 1;
                 c.snow_dropped += 1;
-                return k;
+                return;
             }
             *slot = t;
         }
         let f = self.flags[px];
         let keep = f & KEEP != 0;
         let inv = (f & INVERT != 0) as u8;
-        o.put(k, x, y, t, p ^ inv, LABEL_SNOW);
+        o.put(x, y, t, p ^ inv, LABEL_SNOW, keep);
         c.snow_kept += keep as u64;
         c.snow_dropped += !keep as u64;
-        k + keep as usize
     }
 
     /// Move the origin of `occ_end` from `old` to `new` (`new > old`).
@@ -152,21 +162,14 @@ impl PixelState {
         c: &mut Counts,
     ) {
         let base = tr.base();
-        let mut ic = (cur.emit - base) as usize;
-        let n = tr.len();
-        let stop = if limit == i64::MAX {
-            n
-        } else {
-            ic + tr.t[ic..].partition_point(|&t| t < limit)
-        };
-        let mut k = grow(out, stop - ic);
-        let mut o = slices(out);
-        while ic < stop {
-            k = self.emit_snow(tr, ic, &mut o, k, c);
-            ic += 1;
-        }
-        truncate(out, k);
-        cur.emit = base + ic as u64;
+        let start = (cur.emit - base) as usize;
+        let stop = start + tr.t[start..].partition_point(|&t| t < limit);
+        append(out, stop - start, |o| {
+            for i in start..stop {
+                self.emit_snow(tr, i, o, c);
+            }
+        });
+        cur.emit = base + stop as u64;
     }
 
     /// Merge the decided background events `bg[range]` (global index `index0 + i`) with
@@ -182,10 +185,18 @@ impl PixelState {
         out: &mut Composited,
         c: &mut Counts,
     ) {
-        match self.thin {
-            None => self.merge::<false>(tr, cur, bg, range, index0, out, c),
-            Some(_) => self.merge::<true>(tr, cur, bg, range, index0, out, c),
-        }
+        let Some(&t_last) = range.clone().last().map(|i| &bg.t[i]) else {
+            return;
+        };
+        let base = tr.base();
+        let emit = (cur.emit - base) as usize;
+        // Snow emitted here comes before some background event of the range.
+        let n_snow = tr.t[emit..].partition_point(|&t| t < t_last);
+        let extra = range.len() + n_snow;
+        append(out, extra, |o| match self.thin {
+            None => self.merge::<false>(tr, cur, bg, range, index0, o, c),
+            Some(_) => self.merge::<true>(tr, cur, bg, range, index0, o, c),
+        });
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -197,27 +208,22 @@ impl PixelState {
         bg: &Events,
         range: std::ops::Range<usize>,
         index0: u64,
-        out: &mut Composited,
+        o: &mut Out<'_>,
         c: &mut Counts,
     ) {
         let base = tr.base();
-        let n = tr.len();
         let mut cs = Cursors {
-            window: (cur.window - base) as usize,
-            pair: (cur.pair - base) as usize,
+            apply: (cur.apply - base) as usize,
             emit: (cur.emit - base) as usize,
         };
         let width = self.width;
         let thin = self.thin;
         let total = range.len() as u64;
         let (mut occluded, mut thinned) = (0u64, 0u64);
-        let mut k = grow(out, range.len() + (n - cs.emit));
-        let mut o = slices(out);
         let (bx, by, bt, bp) = (&bg.x[..], &bg.y[..], &bg.t[..], &bg.p[..]);
-        let mut origin = match (self.origin, range.clone().next()) {
-            (Some(o), _) => o,
-            (None, Some(i0)) => bt[i0],
-            (None, None) => 0,
+        let mut origin = match self.origin {
+            Some(o) => o,
+            None => bt[range.start],
         };
         let mut next = cs.trigger(tr, self.w);
         for i in range {
@@ -227,7 +233,7 @@ impl PixelState {
                 origin = tb;
             }
             if tb >= next {
-                self.advance(tr, &mut cs, tb, origin, &mut o, &mut k, c);
+                self.advance(tr, &mut cs, tb, origin, o, c);
                 next = cs.trigger(tr, self.w);
             }
             let px = by[i] as usize * width + bx[i] as usize;
@@ -246,24 +252,18 @@ impl PixelState {
                     keep &= pass;
                 }
             }
-            o.put(k, bx[i], by[i], tb, bp[i], LABEL_BACKGROUND);
-            k += keep as usize;
+            o.put(bx[i], by[i], tb, bp[i], LABEL_BACKGROUND, keep);
         }
-        truncate(out, k);
-        if total > 0 {
-            self.origin = Some(origin);
-        }
-        cur.window = base + cs.window as u64;
-        cur.pair = base + cs.pair as u64;
+        self.origin = Some(origin);
+        cur.apply = base + cs.apply as u64;
         cur.emit = base + cs.emit as u64;
         c.background_dropped += occluded + thinned;
         c.background_thinned += thinned;
         c.background_kept += total - occluded - thinned;
     }
 
-    /// Move the snow cursors up to background time `tb`: emit the snow before `tb`, apply
-    /// the windows that start by `tb` and the ON..OFF intervals that start by `tb`.
-    #[allow(clippy::too_many_arguments)]
+    /// Move the snow cursors up to background time `tb`: emit the snow before `tb` and
+    /// apply the occluded intervals `[t - w, end]` that start by `tb`.
     #[inline(always)]
     fn advance(
         &mut self,
@@ -272,43 +272,30 @@ impl PixelState {
         tb: i64,
         origin: i64,
         o: &mut Out<'_>,
-        k: &mut usize,
         c: &mut Counts,
     ) {
         let n = tr.len();
-        let (w, width) = (self.w, self.width);
-        let (sx, sy, st, spe) = (&tr.x[..], &tr.y[..], &tr.t[..], &tr.pair_end[..]);
+        let width = self.width;
+        let (sx, sy, st, se) = (&tr.x[..], &tr.y[..], &tr.t[..], &tr.end[..]);
         while cs.emit < n && st[cs.emit] < tb {
-            *k = self.emit_snow(tr, cs.emit, o, *k, c);
+            self.emit_snow(tr, cs.emit, o, c);
             cs.emit += 1;
         }
-        let reach = tb.saturating_add(w);
-        while cs.window < n && st[cs.window] <= reach {
-            let j = cs.window;
+        let reach = tb.saturating_add(self.w);
+        while cs.apply < n && st[cs.apply] <= reach {
+            let j = cs.apply;
             let px = sy[j] as usize * width + sx[j] as usize;
-            let e = rel(st[j].saturating_add(w), origin);
             let slot = &mut self.occ_end[px];
-            *slot = (*slot).max(e);
+            *slot = (*slot).max(rel(se[j], origin));
             self.active[px >> 6] |= 1 << (px & 63);
-            cs.window += 1;
-        }
-        while cs.pair < n && st[cs.pair] <= tb {
-            let j = cs.pair;
-            if spe[j] != NO_PAIR {
-                let px = sy[j] as usize * width + sx[j] as usize;
-                let slot = &mut self.occ_end[px];
-                *slot = (*slot).max(rel(spe[j], origin));
-                self.active[px >> 6] |= 1 << (px & 63);
-            }
-            cs.pair += 1;
+            cs.apply += 1;
         }
     }
 }
 
-/// Local (held-buffer) positions of the three snow cursors.
+/// Local (held-buffer) positions of the two snow cursors.
 struct Cursors {
-    window: usize,
-    pair: usize,
+    apply: usize,
     emit: usize,
 }
 
@@ -317,10 +304,10 @@ impl Cursors {
     #[inline(always)]
     fn trigger(&self, tr: &SnowTrack, w: i64) -> i64 {
         let st = &tr.t[..];
-        let at = |i: usize, f: fn(i64, i64) -> i64| st.get(i).map_or(i64::MAX, |&t| f(t, w));
-        let a = at(self.window, |t, w| t.saturating_sub(w));
-        let b = at(self.pair, |t, _| t);
-        let c = at(self.emit, |t, _| t.saturating_add(1));
-        a.min(b).min(c)
+        let a = st
+            .get(self.apply)
+            .map_or(i64::MAX, |&t| t.saturating_sub(w));
+        let e = st.get(self.emit).map_or(i64::MAX, |&t| t.saturating_add(1));
+        a.min(e)
     }
 }

@@ -13,7 +13,7 @@ pub mod stream;
 
 pub use presence::{coverage_matte, coverage_to_u16, covered_us, PresenceParams};
 pub use rules::{thinning_uniform, Blend, Polarity, ThinningKey};
-pub use stream::Compositor;
+pub use stream::{Compositor, BLOCK};
 
 use crate::events::{Events, EventsError, Micros, SensorSize};
 use serde::{Deserialize, Serialize};
@@ -49,6 +49,8 @@ pub enum CompositeError {
     },
     #[error("{stream} stream: events pushed after the stream was finished")]
     AfterFinish { stream: &'static str },
+    #[error("snow stream: {held} events would be held at once, more than 4294967295 (feed the snow in batches no longer than that, or composite shorter streams)")]
+    TooManyHeld { held: usize },
 }
 
 /// The image side the event rules need, per pixel of the target frame (row-major).
@@ -256,10 +258,34 @@ pub fn composite(
     params: &CompositeParams,
 ) -> Result<Composited, CompositeError> {
     let mut c = Compositor::new(frame, params, snow.len())?;
+    let mut out = Composited::default();
+    composite_into(&mut c, bg, snow, &mut out)?;
+    Ok(out)
+}
+
+/// [`composite`] with a compositor and an output made once and reused: `c` is
+/// [reset](Compositor::reset) and `out` cleared first, their buffers (and the memory
+/// pages behind them) are kept. The result is the same as [`composite`]'s with the
+/// compositor's frame and parameters.
+pub fn composite_into(
+    c: &mut Compositor,
+    bg: &Events,
+    snow: &Events,
+    out: &mut Composited,
+) -> Result<(), CompositeError> {
+    c.reset();
+    out.clear_events();
+    out.counts = Counts::default();
+    let n = bg.len() + snow.len();
+    let ev = &mut out.events;
+    ev.x.reserve(n);
+    ev.y.reserve(n);
+    ev.t.reserve(n);
+    ev.p.reserve(n);
+    out.labels.reserve(n);
     c.push_snow(snow)?;
     c.finish_snow();
-    let mut out = Composited::with_capacity(bg.len() + snow.len());
-    c.run_background(bg, true, &mut out)?;
-    c.finish(&mut out);
-    Ok(out)
+    c.run_background(bg, true, out)?;
+    c.finish(out);
+    Ok(())
 }

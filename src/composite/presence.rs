@@ -58,16 +58,19 @@ pub fn event_interval(t: i64, pair_end: i64, w: i64) -> (i64, i64) {
     (a, b.max(pair_end))
 }
 
-/// Placed snow events with, for every ON event, the end of the ON..OFF interval it opens.
+/// Placed snow events, each with the end of its occluded interval.
 ///
-/// Events are appended in stream order with [`SnowTrack::push`]; the pairing is causal (an
-/// OFF looks back at most `m`), so `pair_end` of an event is final once the stream has been
-/// seen `m` past it. Events are addressed by their global index in the stream; a prefix can
-/// be dropped with [`SnowTrack::evict_before`] to bound memory.
+/// The union of an event's window `[t - w, t + w]` and of the ON..OFF interval `[t, t_off]`
+/// it opens (when it opens one) is the single interval `[t - w, max(t + w, t_off)]`
+/// ([`event_interval`]), so one end per event is stored. Events are appended in stream
+/// order with [`SnowTrack::push`]; the pairing is causal (an OFF looks back at most `m`),
+/// so the end of an event is final once the stream has been seen past `t + m`. Events are addressed by their global index in the stream; a prefix can be
+/// dropped with [`SnowTrack::evict_before`] to bound memory.
 #[derive(Debug, Clone)]
 pub struct SnowTrack {
     width: usize,
     m: i64,
+    w: i64,
     /// Per pixel: global index of the latest ON since the pixel's previous OFF.
     pending: Vec<u64>,
     base: u64,
@@ -75,16 +78,22 @@ pub struct SnowTrack {
     pub(crate) y: Vec<u16>,
     pub(crate) t: Vec<i64>,
     pub(crate) p: Vec<u8>,
-    /// For an ON: global index of the previous ON since the last OFF at its pixel.
-    prev: Vec<u64>,
-    pub(crate) pair_end: Vec<i64>,
+    /// For an ON: distance (in events) back to the previous ON since the last OFF at its
+    /// pixel, 0 if none (or if it was evicted: then it is older than any OFF to come - m).
+    prev: Vec<u32>,
+    /// `max(t + w, t_off)`: the occluded interval of the event is `[t - w, end]`.
+    pub(crate) end: Vec<i64>,
 }
+
+/// Most snow events a [`SnowTrack`] holds at once (ON chains are 32-bit distances).
+pub const MAX_HELD: usize = u32::MAX as usize;
 
 impl SnowTrack {
     pub fn new(size: SensorSize, params: PresenceParams, capacity: usize) -> Self {
         Self {
             width: size.width as usize,
             m: params.max_occlusion.0,
+            w: params.overlap_window.0,
             pending: vec![NONE; size.pixels()],
             base: 0,
             x: Vec::with_capacity(capacity),
@@ -92,8 +101,20 @@ impl SnowTrack {
             t: Vec::with_capacity(capacity),
             p: Vec::with_capacity(capacity),
             prev: Vec::with_capacity(capacity),
-            pair_end: Vec::with_capacity(capacity),
+            end: Vec::with_capacity(capacity),
         }
+    }
+
+    /// Forget every event (back to the state of [`SnowTrack::new`], capacity kept).
+    pub fn reset(&mut self) {
+        self.pending.fill(NONE);
+        self.base = 0;
+        self.x.clear();
+        self.y.clear();
+        self.t.clear();
+        self.p.clear();
+        self.prev.clear();
+        self.end.clear();
     }
 
     /// Global index of the first event still held.
@@ -113,65 +134,66 @@ impl SnowTrack {
         self.y.push(y);
         self.t.push(t);
         self.p.push(p);
+        self.prev.push(0);
+        self.end.push(t.saturating_add(self.w));
         self.pair_new(self.t.len() - 1);
     }
 
-    /// Append a whole batch.
+    /// Append a whole batch (events inside the sensor, in stream order).
     pub fn extend(&mut self, ev: &Events) {
         let start = self.t.len();
         self.x.extend_from_slice(&ev.x);
         self.y.extend_from_slice(&ev.y);
         self.t.extend_from_slice(&ev.t);
         self.p.extend_from_slice(&ev.p);
-        self.prev.reserve(ev.len());
-        self.pair_end.reserve(ev.len());
+        self.prev.resize(self.t.len(), 0);
+        let w = self.w;
+        self.end.extend(ev.t.iter().map(|&t| t.saturating_add(w)));
         for i in start..self.t.len() {
             self.pair_new(i);
         }
     }
 
-    /// Pairing of the event just stored at local position `i`: an ON joins its pixel's
-    /// pending ONs; an OFF closes them, marking the first ON within `m` with its time.
+    /// Pairing of the event stored at local position `i`: an ON joins its pixel's pending
+    /// ONs; an OFF closes them, extending the first ON within `m`'s interval to the OFF.
     #[inline(always)]
     fn pair_new(&mut self, i: usize) {
         let g = self.base + i as u64;
         let t = self.t[i];
         let px = self.y[i] as usize * self.width + self.x[i] as usize;
-        let mut prev = NONE;
         if self.p[i] != 0 {
-            prev = self.pending[px];
-            self.pending[px] = g;
+            let k = std::mem::replace(&mut self.pending[px], g);
+            if k != NONE && k >= self.base {
+                // Held events number at most MAX_HELD, so the distance fits.
+                self.prev[i] = (g - k) as u32;
+            }
         } else {
             let k = std::mem::replace(&mut self.pending[px], NONE);
-            if let Some(start) = self.first_on_within(k, t) {
-                let j = (start - self.base) as usize;
-                self.pair_end[j] = t;
+            if let Some(j) = self.first_on_within(k, t) {
+                let e = &mut self.end[j];
+                *e = (*e).max(t);
             }
         }
-        self.prev.push(prev);
-        self.pair_end.push(NO_PAIR);
     }
 
-    /// Walk back from the latest pending ON `k`: the first ON with `t_off - t_k <= m`.
-    /// ONs older than the held prefix are older than `t_off - m` (see `evict_before`).
+    /// Walk back from the latest pending ON `k` (global): the local position of the first
+    /// ON with `t_off - t_k <= m`. ONs older than the held prefix are older than `t_off - m`
+    /// (see `evict_before`).
     #[inline]
-    fn first_on_within(&self, mut k: u64, t_off: i64) -> Option<u64> {
-        let within = |g: u64| {
-            g != NONE && g >= self.base && {
-                let i = (g - self.base) as usize;
-                t_off - self.t[i] <= self.m
-            }
-        };
-        if !within(k) {
+    fn first_on_within(&self, k: u64, t_off: i64) -> Option<usize> {
+        if k == NONE || k < self.base {
+            return None;
+        }
+        let mut j = (k - self.base) as usize;
+        if t_off - self.t[j] > self.m {
             return None;
         }
         loop {
-            let pk = self.prev[(k - self.base) as usize];
-            if within(pk) {
-                k = pk;
-            } else {
-                return Some(k);
+            let d = self.prev[j] as usize;
+            if d == 0 || d > j || t_off - self.t[j - d] > self.m {
+                return Some(j);
             }
+            j -= d;
         }
     }
 
@@ -190,7 +212,7 @@ impl SnowTrack {
         self.t.drain(..n);
         self.p.drain(..n);
         self.prev.drain(..n);
-        self.pair_end.drain(..n);
+        self.end.drain(..n);
         self.base += n as u64;
     }
 
@@ -202,9 +224,9 @@ impl SnowTrack {
         self.t.is_empty()
     }
 
-    /// `pair_end` of the held event at local position `i` ([`NO_PAIR`] if none).
-    pub fn pair_end_at(&self, i: usize) -> i64 {
-        self.pair_end[i]
+    /// The occluded interval `[t - w, end]` of the held event at local position `i`.
+    pub fn interval_at(&self, i: usize) -> (i64, i64) {
+        (self.t[i].saturating_sub(self.w), self.end[i])
     }
 }
 
@@ -229,13 +251,12 @@ pub fn covered_us(
             track.push(snow.x[i], snow.y[i], snow.t[i], snow.p[i]);
         }
     }
-    let w = params.overlap_window.0;
     // Per pixel the current merged interval; starts t - w arrive in non-decreasing order.
     let mut cur: Vec<(i64, i64)> = vec![(i64::MAX, i64::MIN); npx];
     let measure = |(a, b): (i64, i64)| -> u64 { (b.min(t1.0) - a.max(t0.0)).max(0) as u64 };
     for i in 0..track.len() {
         let px = size.index(track.x[i], track.y[i]);
-        let (a, b) = event_interval(track.t[i], track.pair_end[i], w);
+        let (a, b) = track.interval_at(i);
         let c = &mut cur[px];
         if c.1 == i64::MIN {
             *c = (a, b);

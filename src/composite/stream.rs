@@ -1,19 +1,26 @@
 //! The streaming compositor: two time-sorted inputs fed in batches of any size, output
 //! emitted as soon as it is decided. A background event at `t` is decided once the snow
-//! stream has been seen past `t + L`, `L = max(w, m)` (or has ended), so memory is bounded
-//! by the events of one look-ahead, and the output does not depend on the batch sizes.
+//! stream has been seen past `t + w + m` (or has ended): the snow events that start an
+//! interval by `t` are those up to `t + w`, and their ON..OFF ends are known `m` later. So
+//! memory is bounded by the events of one look-ahead, and the output does not depend on the
+//! batch sizes.
 //!
 //! State per pixel: the largest end of the occluded intervals that started so far
-//! (`occ_end`), and the last surviving snow time per polarity (refractory filter). Window
-//! intervals `[t_s - w, t_s + w]` are applied when the background reaches `t_s - w`, ON..OFF
-//! intervals `[t_on, t_off]` when it reaches `t_on`; a background event at `t` is occluded
-//! iff `occ_end >= t` (every interval that started by `t` has been applied).
+//! (`occ_end`), and the last surviving snow time per polarity (refractory filter). A snow
+//! event's interval `[t_s - w, max(t_s + w, t_off)]` (the union of its window and the
+//! ON..OFF interval it opens) is applied when the background reaches `t_s - w`; a
+//! background event at `t` is occluded iff `occ_end >= t` (every interval that started by
+//! `t` has been applied, and the union of those covers `t` iff their largest end does).
 
 use super::merge::{Cursor, PixelState};
-use super::presence::SnowTrack;
+use super::presence::{SnowTrack, MAX_HELD};
 use super::rules::pixel_flags;
 use super::{CompositeError, CompositeParams, Composited, Counts, Frame};
 use crate::events::{Events, EventsError, SensorSize};
+
+/// Background events checked and merged per block in the in-memory fast path (the block
+/// stays in cache between the check and the merge).
+pub const BLOCK: usize = 1 << 14;
 
 /// Streaming operator of §4–§6. Feed with [`push_snow`](Self::push_snow) /
 /// [`push_background`](Self::push_background), collect with [`process`](Self::process),
@@ -22,6 +29,7 @@ use crate::events::{Events, EventsError, SensorSize};
 #[derive(Debug)]
 pub struct Compositor {
     size: SensorSize,
+    /// `w + m`: a background event at `t` is decided once the snow is seen past `t + w + m`.
     look_ahead: i64,
     px: PixelState,
     track: SnowTrack,
@@ -75,7 +83,9 @@ impl Compositor {
         let pp = params.presence();
         Ok(Self {
             size: frame.size,
-            look_ahead: pp.look_ahead().0,
+            look_ahead: params
+                .overlap_window_us
+                .saturating_add(params.max_occlusion_us),
             px: PixelState {
                 width: frame.size.width as usize,
                 w: params.overlap_window_us,
@@ -100,6 +110,22 @@ impl Compositor {
         })
     }
 
+    /// Back to the state of [`Compositor::new`] (same frame and parameters), keeping the
+    /// buffers' capacity: compositing many stream pairs with one compositor does not
+    /// allocate (and page-fault) them again.
+    pub fn reset(&mut self) {
+        self.px.reset();
+        self.track.reset();
+        self.cur = Cursor::default();
+        self.bg_buf.clear();
+        self.bg_base = 0;
+        self.bg_last_t = None;
+        self.snow_last_t = None;
+        self.bg_done = false;
+        self.snow_done = false;
+        self.counts = Counts::default();
+    }
+
     /// Counts so far.
     pub fn counts(&self) -> Counts {
         self.counts
@@ -121,6 +147,11 @@ impl Compositor {
                 source,
             }
         })?;
+        if self.track.len() + ev.len() > MAX_HELD {
+            return Err(CompositeError::TooManyHeld {
+                held: self.track.len() + ev.len(),
+            });
+        }
         self.track.extend(ev);
         if let Some(&t) = ev.t.last() {
             self.snow_last_t = Some(t);
@@ -164,7 +195,9 @@ impl Compositor {
     }
 
     /// Push a background batch and process it; when all snow is in and nothing is buffered
-    /// the batch is merged straight from `bg` without copying (the in-memory fast path).
+    /// the batch is checked and merged straight from `bg` in blocks of [`BLOCK`] events,
+    /// without copying (the in-memory fast path). On an input error `out` may hold the
+    /// output of the blocks before the bad one; the compositor must not be used further.
     pub fn run_background(
         &mut self,
         bg: &Events,
@@ -172,20 +205,32 @@ impl Compositor {
         out: &mut Composited,
     ) -> Result<(), CompositeError> {
         if self.snow_done && self.bg_buf.is_empty() {
-            self.check_background(bg)?;
-            self.px.merge_range(
-                &self.track,
-                &mut self.cur,
-                bg,
-                0..bg.len(),
-                self.bg_base,
-                out,
-                &mut self.counts,
-            );
-            self.bg_base += bg.len() as u64;
-            if let Some(&t) = bg.t.last() {
-                self.bg_last_t = Some(t);
+            if self.bg_done {
+                return Err(CompositeError::AfterFinish {
+                    stream: "background",
+                });
             }
+            let err = |source| CompositeError::Stream {
+                stream: "background",
+                source,
+            };
+            check_lengths(bg).map_err(err)?;
+            let index0 = self.bg_base;
+            for start in (0..bg.len()).step_by(BLOCK) {
+                let r = start..(start + BLOCK).min(bg.len());
+                check_range(bg, r.clone(), self.bg_last_t, index0, self.size).map_err(err)?;
+                self.bg_last_t = Some(bg.t[r.end - 1]);
+                self.px.merge_range(
+                    &self.track,
+                    &mut self.cur,
+                    bg,
+                    r,
+                    index0,
+                    out,
+                    &mut self.counts,
+                );
+            }
+            self.bg_base += bg.len() as u64;
             if last {
                 self.bg_done = true;
             }
@@ -228,7 +273,7 @@ impl Compositor {
         self.bg_buf = bg;
         self.bg_buf.retain_by_index(|i| i >= end);
         self.bg_base += end as u64;
-        let consumed = self.cur.window.min(self.cur.pair).min(self.cur.emit);
+        let consumed = self.cur.apply.min(self.cur.emit);
         self.track.evict_before(consumed);
         out.counts = self.counts;
     }
@@ -254,14 +299,18 @@ impl Compositor {
     }
 }
 
-/// One pass over a batch: equal lengths, polarity 0/1, inside the sensor, sorted (also
-/// against the previous batch's last time). Indices in errors are global.
+/// Equal column lengths, then [`check_range`] over all of `ev`.
 fn check_batch(
     ev: &Events,
     prev_last: Option<i64>,
     index0: u64,
     size: SensorSize,
 ) -> Result<(), EventsError> {
+    check_lengths(ev)?;
+    check_range(ev, 0..ev.t.len(), prev_last, index0, size)
+}
+
+fn check_lengths(ev: &Events) -> Result<(), EventsError> {
     let n = ev.t.len();
     if ev.x.len() != n || ev.y.len() != n || ev.p.len() != n {
         return Err(EventsError::LengthMismatch {
@@ -271,40 +320,63 @@ fn check_batch(
             p: ev.p.len(),
         });
     }
-    let mut prev = prev_last.unwrap_or(i64::MIN);
-    let mut bad = false;
-    for i in 0..n {
-        let t = ev.t[i];
-        bad |= (t < prev) | (ev.x[i] >= size.width) | (ev.y[i] >= size.height) | (ev.p[i] > 1);
-        prev = t;
-    }
+    Ok(())
+}
+
+/// One pass over `ev[range]` (columns of equal length): polarity 0/1, inside the sensor,
+/// sorted (also against `prev_last`, the time before `range.start`). `index0` is the
+/// global index of `ev[0]`, for the errors.
+fn check_range(
+    ev: &Events,
+    range: std::ops::Range<usize>,
+    prev_last: Option<i64>,
+    index0: u64,
+    size: SensorSize,
+) -> Result<(), EventsError> {
+    let (x, y, t, p) = (
+        &ev.x[range.clone()],
+        &ev.y[range.clone()],
+        &ev.t[range.clone()],
+        &ev.p[range.clone()],
+    );
+    let first = prev_last.unwrap_or(i64::MIN);
+    // Branch-free reductions (they vectorise); the slow path below names the problem.
+    let mut bad = t.first().is_some_and(|&t0| t0 < first);
+    bad |= t
+        .iter()
+        .zip(t.iter().skip(1))
+        .fold(0u8, |b, (a, c)| b | (c < a) as u8)
+        != 0;
+    bad |= x.iter().fold(0u16, |m, &v| m.max(v)) >= size.width && !x.is_empty();
+    bad |= y.iter().fold(0u16, |m, &v| m.max(v)) >= size.height && !y.is_empty();
+    bad |= p.iter().fold(0u8, |m, &v| m.max(v)) > 1;
     if !bad {
         return Ok(());
     }
     // Slow path: find and describe the first problem.
-    let mut prev = prev_last.unwrap_or(i64::MIN);
-    for i in 0..n {
-        let index = (index0 + i as u64) as usize;
-        if ev.t[i] < prev {
+    let mut prev = first;
+    for i in 0..t.len() {
+        let index = (index0 + (range.start + i) as u64) as usize;
+        if t[i] < prev {
             return Err(EventsError::Unsorted {
                 index,
                 prev,
-                t: ev.t[i],
+                t: t[i],
             });
         }
-        if ev.x[i] >= size.width || ev.y[i] >= size.height {
+        if x[i] >= size.width || y[i] >= size.height {
             return Err(EventsError::OutOfSensor {
                 index,
-                x: ev.x[i],
-                y: ev.y[i],
+                x: x[i],
+                y: y[i],
                 width: size.width,
                 height: size.height,
             });
         }
-        if ev.p[i] > 1 {
-            return Err(EventsError::BadPolarity { index, p: ev.p[i] });
+        if p[i] > 1 {
+            return Err(EventsError::BadPolarity { index, p: p[i] });
         }
-        prev = ev.t[i];
+        prev = t[i];
     }
     Ok(())
 }
