@@ -3,6 +3,7 @@
 //! stage)) -> outputs (atomic samples, manifest, splits, stats). The library never prints:
 //! progress goes to a callback the CLI draws.
 
+pub mod clip;
 pub mod manifest;
 pub mod plan;
 mod run;

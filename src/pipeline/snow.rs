@@ -120,17 +120,20 @@ pub fn place(
             t0: s0,
             t1: s1,
         });
-        let r = clip.events.window_range(Micros(s0), Micros(s1));
-        for i in r {
-            let t = seq.t_seq.0 + (((clip.events.t[i] - o) as f64) / s + 0.5).floor() as i64;
+        let src_ev = clip
+            .read_ranges(&[(Micros(s0), Micros(s1))])?
+            .pop()
+            .unwrap_or_default();
+        for i in 0..src_ev.len() {
+            let t = seq.t_seq.0 + (((src_ev.t[i] - o) as f64) / s + 0.5).floor() as i64;
             if t < a.0 || t > b.0 {
                 continue;
             }
-            let mut x = clip.events.x[i] as f64;
+            let mut x = src_ev.x[i] as f64;
             if seq.draw.flip {
                 x = src.width as f64 - 1.0 - x;
             }
-            let v = h * nalgebra::Vector3::new(x, clip.events.y[i] as f64, 1.0);
+            let v = h * nalgebra::Vector3::new(x, src_ev.y[i] as f64, 1.0);
             if v.z <= 0.0 {
                 outside += 1;
                 continue;
@@ -140,7 +143,7 @@ pub fn place(
                 outside += 1;
                 continue;
             }
-            all.push((t, li as u32, i, u as u16, w as u16, clip.events.p[i]));
+            all.push((t, li as u32, i, u as u16, w as u16, src_ev.p[i]));
         }
     }
     all.sort_unstable_by_key(|e| (e.0, e.1, e.2));

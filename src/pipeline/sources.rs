@@ -6,24 +6,13 @@
 use super::plan::BackgroundTiming;
 use super::PipelineError;
 use crate::calib::CamToCam;
-use crate::events::{Events, Micros, SensorSize};
 use crate::io::dsec::{DsecSequence, RectifyMap};
 use crate::recipe::{seed, Background, BackgroundKind, ClipKind, Recipe, SnowClip, SnowSource};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
 
-/// A snow clip in memory, in its own sensor frame and source time.
-#[derive(Debug)]
-pub struct ClipEvents {
-    pub events: Events,
-    pub size: SensorSize,
-    /// First and last usable source µs (the clip's range).
-    pub start: Micros,
-    pub end: Micros,
-    /// Path for the metadata (`sim:<name>` for simulated clips).
-    pub label: String,
-}
+pub use super::clip::ClipEvents;
 
 /// What a sample needs of its background, loaded once per background.
 pub struct BackgroundData {
@@ -252,13 +241,13 @@ impl<'a> Sources<'a> {
                 p.camera.contrast_on = cfg.contrast as f32;
                 p.camera.contrast_off = cfg.contrast as f32;
                 let events = crate::simulate::simulate_snow_to_events(&p)?;
-                Ok(ClipEvents {
+                Ok(ClipEvents::memory(
                     events,
-                    size: cfg.size,
-                    start: p.start,
-                    end: p.start + p.duration,
-                    label: format!("sim:{}", clip.name),
-                })
+                    cfg.size,
+                    p.start,
+                    p.start + p.duration,
+                    format!("sim:{}", clip.name),
+                ))
             }
             (
                 ClipKind::Recording {
@@ -268,32 +257,7 @@ impl<'a> Sources<'a> {
                     size,
                 },
                 _,
-            ) => {
-                let opts = crate::io::OpenOptions {
-                    size: *size,
-                    ..Default::default()
-                };
-                let (mut events, found) = crate::io::read_all(path, &opts)?;
-                let size = size.or(found).ok_or_else(|| PipelineError::Missing {
-                    stage: "snow",
-                    what: format!(
-                        "{}: sensor size unknown (give width/height in the recipe clip)",
-                        path.display()
-                    ),
-                })?;
-                let first = events.first_t().unwrap_or_default();
-                let last = events.last_t().unwrap_or_default();
-                let a = start.map(|s| first + s).unwrap_or(first);
-                let b = end.map(|e| first + e).unwrap_or(last + Micros(1));
-                events = events.window(a, b);
-                Ok(ClipEvents {
-                    events,
-                    size,
-                    start: a,
-                    end: b,
-                    label: path.display().to_string(),
-                })
-            }
+            ) => ClipEvents::recording(path, *size, *start, *end),
             (ClipKind::Simulated { .. }, _) => Err(PipelineError::Plan(format!(
                 "clip `{}` is simulated but the recipe's snow source is recordings",
                 clip.name

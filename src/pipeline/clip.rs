@@ -1,0 +1,197 @@
+//! Snow clips with bounded memory: a recording is never held whole. Opening a clip reads
+//! only its metadata (sensor size, first and last event time; one streaming pass for
+//! formats without an index); a sample then reads just the source time ranges its layers
+//! need: DSEC `events.h5` through `ms_to_idx` (only the chunks of the window), other
+//! formats (Prophesee RAW EVT 2/3, DAT, CSV, NumPy, EVSnow h5) through their streaming
+//! decoders, skipping the events before the ranges and stopping after the last one.
+//! Simulated snowfall is generated in memory (its length is the recipe's `duration_ms`).
+
+use super::PipelineError;
+use crate::events::{Events, Micros, SensorSize};
+use crate::io::dsec::DsecEventFile;
+use crate::io::OpenOptions;
+use std::path::{Path, PathBuf};
+
+/// Events per batch of the streaming decoders (the decode buffer, ~1 MB of events).
+const BATCH: usize = 1 << 16;
+
+/// A snow clip, in its own sensor frame and source time.
+#[derive(Debug)]
+pub struct ClipEvents {
+    pub size: SensorSize,
+    /// First and last usable source µs: the clip is `[start, end)`.
+    pub start: Micros,
+    pub end: Micros,
+    /// Path for the metadata (`sim:<name>` for simulated clips).
+    pub label: String,
+    data: ClipData,
+}
+
+#[derive(Debug)]
+enum ClipData {
+    /// Simulated snowfall, time-sorted.
+    Memory(Events),
+    /// A DSEC `events.h5`: windows through `ms_to_idx`.
+    Dsec(PathBuf),
+    /// Any other format: one streaming pass per read.
+    Stream(PathBuf, OpenOptions),
+}
+
+fn is_dsec_h5(path: &Path) -> Result<bool, PipelineError> {
+    Ok(crate::io::dsec::report::is_hdf5(path)?
+        && crate::io::dsec::report::hdf5_kind(path)? == "dsec")
+}
+
+impl ClipEvents {
+    /// Simulated events held in memory.
+    pub fn memory(
+        events: Events,
+        size: SensorSize,
+        start: Micros,
+        end: Micros,
+        label: String,
+    ) -> Self {
+        Self {
+            size,
+            start,
+            end,
+            label,
+            data: ClipData::Memory(events),
+        }
+    }
+
+    /// Open a recording: `start_us` / `end_us` are relative to its first event (`None`:
+    /// from the first event / to after the last); `size` overrides the file's sensor size.
+    pub fn recording(
+        path: &Path,
+        size: Option<SensorSize>,
+        start_us: Option<Micros>,
+        end_us: Option<Micros>,
+    ) -> Result<Self, PipelineError> {
+        let opts = OpenOptions {
+            size,
+            ..Default::default()
+        };
+        let (data, found, first, last) = if is_dsec_h5(path)? {
+            let f = DsecEventFile::open(path)?;
+            let data = ClipData::Dsec(path.to_path_buf());
+            (data, Some(f.sensor_size()), f.first_t(), f.last_t())
+        } else {
+            let mut src = crate::io::open_events(path, &opts)?;
+            let (mut first, mut last) = (None, None);
+            // Without an index, the last time needs one pass (bounded: one batch at a time);
+            // with `end_us` given, only the first batch is needed.
+            while let Some(b) = src.next_batch(BATCH)? {
+                first = first.or(b.first_t());
+                last = b.last_t().or(last);
+                if end_us.is_some() && first.is_some() {
+                    break;
+                }
+            }
+            (
+                ClipData::Stream(path.to_path_buf(), opts.clone()),
+                src.sensor_size(),
+                first,
+                last,
+            )
+        };
+        let size = size.or(found).ok_or_else(|| PipelineError::Missing {
+            stage: "snow",
+            what: format!(
+                "{}: sensor size unknown (give width/height in the recipe clip)",
+                path.display()
+            ),
+        })?;
+        let first = first.unwrap_or_default();
+        let a = start_us.map_or(first, |s| first + s);
+        let b = end_us.map_or(last.unwrap_or_default() + Micros(1), |e| first + e);
+        Ok(Self {
+            size,
+            start: a,
+            end: b,
+            label: path.display().to_string(),
+            data,
+        })
+    }
+
+    /// The events of each source range `[a, b)` (clipped to the clip's own range), one
+    /// time-sorted batch per range, reading only what the ranges need.
+    pub fn read_ranges(&self, ranges: &[(Micros, Micros)]) -> Result<Vec<Events>, PipelineError> {
+        let clipped: Vec<(Micros, Micros)> = ranges
+            .iter()
+            .map(|&(a, b)| (a.max(self.start), b.min(self.end)))
+            .collect();
+        match &self.data {
+            ClipData::Memory(ev) => Ok(clipped.iter().map(|&(a, b)| ev.window(a, b)).collect()),
+            ClipData::Dsec(path) => {
+                let f = DsecEventFile::open(path)?;
+                clipped
+                    .iter()
+                    .map(|&(a, b)| {
+                        if b <= a {
+                            Ok(Events::new())
+                        } else {
+                            Ok(f.read_window(a, b)?)
+                        }
+                    })
+                    .collect()
+            }
+            ClipData::Stream(path, opts) => stream_ranges(path, opts, &clipped),
+        }
+    }
+}
+
+/// One streaming pass: keep the events of every range, stop after the last range ends.
+fn stream_ranges(
+    path: &Path,
+    opts: &OpenOptions,
+    ranges: &[(Micros, Micros)],
+) -> Result<Vec<Events>, PipelineError> {
+    let mut out = vec![Events::new(); ranges.len()];
+    let stop = ranges.iter().filter(|(a, b)| b > a).map(|r| r.1).max();
+    let Some(stop) = stop else {
+        return Ok(out);
+    };
+    let mut src = crate::io::open_events(path, opts)?;
+    while let Some(b) = src.next_batch(BATCH)? {
+        for (o, &(a, e)) in out.iter_mut().zip(ranges) {
+            if e > a {
+                o.extend_from(&b.window(a, e));
+            }
+        }
+        if b.last_t().is_some_and(|t| t >= stop) {
+            break;
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn memory_ranges_are_clipped_to_the_clip() {
+        let mut ev = Events::new();
+        for t in 0..100 {
+            ev.push(1, 2, t * 10, 1);
+        }
+        let c = ClipEvents::memory(
+            ev,
+            SensorSize::new(4, 4),
+            Micros(100),
+            Micros(500),
+            "m".into(),
+        );
+        let r = c
+            .read_ranges(&[
+                (Micros(0), Micros(150)),
+                (Micros(480), Micros(900)),
+                (Micros(7), Micros(3)),
+            ])
+            .unwrap();
+        assert_eq!(r[0].t, vec![100, 110, 120, 130, 140]);
+        assert_eq!(r[1].t, vec![480, 490]);
+        assert!(r[2].is_empty());
+    }
+}
