@@ -3,7 +3,7 @@
 # hand-made inputs. Idempotent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-F=../../shared/fixtures/prophesee
+F=${SNOWKEY_FIXTURES:-../shared/fixtures}/prophesee
 C=fuzz/corpus
 mkdir -p $C/{evt3,evt2,dat,csv,npy,detect}
 payload() { # file -> bytes after the header

@@ -1,4 +1,5 @@
 // Shared by the fuzz targets (included with `#[path]`).
+#![allow(dead_code)] // each target uses part of it
 use snowkey::io::EventSource;
 use snowkey::{Events, SensorSize};
 

@@ -146,8 +146,21 @@ fn unshuffle(typesize: usize, src: &[u8], dest: &mut [u8]) {
             let (a, r) = src[..4 * n].split_at(n);
             let (b, r) = r.split_at(n);
             let (c, e) = r.split_at(n);
-            for (i, d) in dest[..4 * n].chunks_exact_mut(4).enumerate() {
-                d.copy_from_slice(&[a[i], b[i], c[i], e[i]]);
+            // Zipped iterators (no index bounds checks) so that the compiler vectorises.
+            let it = a.iter().zip(b).zip(c).zip(e);
+            for (d, (((&a, &b), &c), &e)) in dest[..4 * n].chunks_exact_mut(4).zip(it) {
+                let v = u32::from(a) | u32::from(b) << 8 | u32::from(c) << 16 | u32::from(e) << 24;
+                d.copy_from_slice(&v.to_le_bytes());
+            }
+        }
+        8 if n > 0 => {
+            let lanes: Vec<&[u8]> = src[..8 * n].chunks_exact(n).collect();
+            for (i, d) in dest[..8 * n].chunks_exact_mut(8).enumerate() {
+                let mut v = 0u64;
+                for (k, lane) in lanes.iter().enumerate() {
+                    v |= u64::from(lane[i]) << (8 * k);
+                }
+                d.copy_from_slice(&v.to_le_bytes());
             }
         }
         _ => {
@@ -168,8 +181,11 @@ mod tests {
 
     #[test]
     fn unshuffle_matches_definition() {
-        for ts in [1usize, 2, 3, 4, 8] {
-            let len = 37 * ts + 3;
+        // Lengths with whole elements plus a tail, and shorter than one element.
+        for (ts, len) in [1usize, 2, 3, 4, 8]
+            .iter()
+            .flat_map(|&ts| [(ts, 37 * ts + 3), (ts, ts - 1)])
+        {
             let src: Vec<u8> = (0..len).map(|i| (i * 7 % 251) as u8).collect();
             let mut got = vec![0u8; len];
             unshuffle(ts, &src, &mut got);

@@ -196,12 +196,19 @@ impl Task<'_> {
                 .decode_into(path, self.c, self.loc, self.out)
                 .map(|()| None);
         }
+        if self.keep {
+            // Decode into a buffer of its own and keep that (no copy of the whole chunk).
+            let mut whole = vec![0u8; col.chunk_bytes()];
+            col.decode_into(path, self.c, self.loc, &mut whole)?;
+            self.out.copy_from_slice(&whole[a..b]);
+            return Ok(Some((self.c, Arc::new(whole))));
+        }
         SCRATCH.with(|s| {
             let mut s = s.borrow_mut();
             s.resize(col.chunk_bytes(), 0);
             col.decode_into(path, self.c, self.loc, &mut s)?;
             self.out.copy_from_slice(&s[a..b]);
-            Ok(self.keep.then(|| (self.c, Arc::new(s.clone()))))
+            Ok(None)
         })
     }
 }
