@@ -95,6 +95,10 @@ pub struct SnowMeta {
     pub scale: f64,
     pub translate_px: [f64; 2],
     pub clip: String,
+    /// The whole drawn augmentation as `augment` applies it: speed, flip and per layer
+    /// the offset into the clip and the jitter (rotation in radians).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub augment: Option<crate::augment::SnowAugment>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -29,6 +29,7 @@ struct Rendered {
     counts: CountsMeta,
     occluded_fraction: f64,
     snow_refs: Vec<SnowRef>,
+    snow_augment: crate::augment::SnowAugment,
 }
 
 pub struct SampleJob<'a> {
@@ -112,8 +113,9 @@ impl SampleJob<'_> {
         let bright = crate::render::brightness(&l_haze, d.haze_a, &light)?;
         // Snow.
         let clip = self.sources.clip(&self.seq.snow)?;
-        let (snow, snow_refs, snow_outside) =
-            super::snow::place(recipe.seed, self.seq, &clip, size, (a, b))?;
+        let placed = super::snow::place(recipe.seed, self.seq, &clip, size, (a, b))?;
+        let (snow, snow_refs, snow_outside) = (placed.events, placed.refs, placed.outside);
+        let snow_augment = placed.augment;
         let params = self.composite_params();
         let (t0, t1) = self.sample.exposure;
         let matte = crate::render::coverage_matte(&snow, size, t0, t1, params.presence())?;
@@ -157,6 +159,7 @@ impl SampleJob<'_> {
             labels,
             counts,
             snow_refs,
+            snow_augment,
         })
     }
 
@@ -297,6 +300,7 @@ impl SampleJob<'_> {
                 scale: j0[1],
                 translate_px: [j0[2], j0[3]],
                 clip: self.seq.snow.name.clone(),
+                augment: Some(r.snow_augment.clone()),
             },
             lighting: d.lighting.clone(),
             composite: CompositeMeta {
