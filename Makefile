@@ -84,7 +84,7 @@ bench-dsec: setup
 # Fuzz every decoder for FUZZ_SECONDS each, one at a time (nightly + cargo-fuzz; the fuzz/
 # crate is not part of the main build). Seeds come from the fixtures and synthetic streams.
 FUZZ_SECONDS ?= 60
-FUZZ_TARGETS := evt3 evt2 dat csv npy detect
+FUZZ_TARGETS := evt3 evt2 dat csv npy detect blosc hdf5
 fuzz:
 	@command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz
 	scripts/fuzz_seeds.sh

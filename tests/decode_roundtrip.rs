@@ -140,3 +140,35 @@ fn dropped_sink_leaves_no_file() {
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
     assert!(open_events(&path, &OpenOptions::default()).is_err());
 }
+
+/// HDF5 event files record no sensor size: a source's size grows to cover events beyond
+/// the 640 x 480 default, so no event is ever outside the size it reports (fuzz finding).
+#[test]
+fn hdf5_sources_grow_their_size_to_fit_the_data() {
+    let dir = tempfile::tempdir().unwrap();
+    let ev = Events {
+        x: vec![3, 639, 700],
+        y: vec![0, 20344, 5],
+        t: vec![10, 20, 30],
+        p: vec![1, 0, 1],
+    };
+    for (name, fmt) in [("a.h5", Format::DsecH5), ("b.h5", Format::EvsnowH5)] {
+        let path = dir.path().join(name);
+        let opts = OpenOptions {
+            format: Some(fmt),
+            ..Default::default()
+        };
+        let mut sink = create_sink(&path, Some(fmt), SensorSize::new(640, 480)).unwrap();
+        sink.write(&ev).unwrap();
+        sink.finish().unwrap();
+        let mut src = open_events(&path, &opts).unwrap();
+        let mut got = Events::new();
+        while let Some(b) = src.next_batch(2).unwrap() {
+            got.extend_from(&b);
+        }
+        assert!(got == ev, "{name}");
+        let size = src.sensor_size().unwrap();
+        assert_eq!((size.width, size.height), (701, 20345), "{name}");
+        assert!(got.validate_inside(size).is_ok(), "{name}");
+    }
+}

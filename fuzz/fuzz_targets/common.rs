@@ -10,7 +10,7 @@ pub fn size_from(a: u8, b: u8) -> SensorSize {
 
 /// Drain a source with a small batch size, checking the EventSource contract.
 pub fn drain(mut src: Box<dyn EventSource>) -> Events {
-    let size = src.sensor_size();
+    let declared = src.sensor_size();
     let mut all = Events::new();
     let mut batch = 1 + all.len() % 7;
     while let Ok(Some(b)) = src.next_batch(batch) {
@@ -23,8 +23,14 @@ pub fn drain(mut src: Box<dyn EventSource>) -> Events {
         batch = batch * 3 % 1000 + 1;
         assert!(all.len() < 50_000_000, "unbounded output");
     }
-    if let Some(s) = size {
-        assert!(all.validate_inside(s).is_ok(), "event outside the declared sensor");
+    // A size may be inferred from the data as they are read (DSEC files carry none), so
+    // it can only grow, and at the end it covers every event.
+    let last = src.sensor_size();
+    if let (Some(a), Some(b)) = (declared, last) {
+        assert!(b.width >= a.width && b.height >= a.height, "sensor size shrank");
+    }
+    if let Some(s) = last {
+        assert!(all.validate_inside(s).is_ok(), "event outside the sensor size");
     }
     assert!(all.p.iter().all(|&p| p <= 1));
     all

@@ -80,7 +80,8 @@ impl EvsnowH5Reader {
         self.label.is_some()
     }
 
-    /// Override the declared sensor size (default 640 x 480).
+    /// Override the declared sensor size (default 640 x 480; it grows if events lie
+    /// beyond it, since the file records no size).
     pub fn set_sensor_size(&mut self, size: SensorSize) {
         self.sensor = size;
     }
@@ -134,6 +135,9 @@ impl EventSource for EvsnowH5Reader {
         }
         self.last_t = ev.t.last().copied();
         self.next = b;
+        // The file carries no size (as in DSEC): grow the declared one if the data exceed it.
+        let (mx, my) = (ev.x.iter().copied().max(), ev.y.iter().copied().max());
+        self.sensor = crate::io::dsec::grow_to_fit(self.sensor, mx, my);
         Ok(Some(ev))
     }
 }

@@ -38,7 +38,7 @@ fn rd32(b: &[u8], at: usize) -> Option<usize> {
 }
 
 /// Decompress the Blosc buffer `raw` into `dest` (exactly its uncompressed size).
-pub(crate) fn decode(raw: &[u8], dest: &mut [u8]) -> Result<(), String> {
+pub fn decode(raw: &[u8], dest: &mut [u8]) -> Result<(), String> {
     let nbytes = dest.len();
     let mut n: usize = 0;
     // SAFETY: `raw` is a live buffer of `raw.len()` bytes; validate only reads the header.

@@ -15,3 +15,8 @@ pub use reader::{grow_to_fit, DsecEventFile, DsecSource, DsecSummary, DSEC_SENSO
 pub use rectify::{read_rectify_map, rectify, write_rectify_map, RectifyMap};
 pub use sequence::{read_disparity_png, DsecSequence, Exposure};
 pub use writer::{DsecWriteOptions, DsecWriter};
+
+/// Decode one Blosc 1 buffer (a chunk as stored in the file) into exactly `dest.len()`
+/// bytes; an error for a buffer that is not valid. Exposed for the fuzz targets.
+#[doc(hidden)]
+pub use blosc::decode as blosc_decode;
