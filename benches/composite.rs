@@ -292,32 +292,34 @@ fn wall_benches(c: &mut Criterion) {
 /// `snowkey composite` on DSEC-layout files (Blosc zstd), 20 M + 4 M events, wall time.
 fn cli_file_to_file(c: &mut Criterion) {
     use snowkey::io::dsec::{DsecWriteOptions, DsecWriter};
-    let d = data();
     let dir = tempfile::tempdir().expect("temp dir");
-    let write = |name: &str, ev: &Events| {
-        let mut w =
-            DsecWriter::create(dir.path().join(name), DsecWriteOptions::default()).expect("create");
-        for k in (0..ev.len()).step_by(1 << 20) {
-            w.write(&ev.slice(k..(k + (1 << 20)).min(ev.len())), None)
-                .expect("write");
-        }
-        w.finish().expect("finish");
-    };
-    write("bg.h5", &d.bg);
-    write("snow.h5", &d.snow);
-    let lum: Vec<u16> = d
-        .frame
-        .luminance
-        .iter()
-        .map(|&v| snowkey::io::images::to_u16(v))
-        .collect();
     let lum_path = dir.path().join("lum.png");
-    snowkey::io::images::write_grey16_raw(&lum_path, W as usize, H as usize, &lum).expect("png");
     let exe = env!("CARGO_BIN_EXE_snowkey");
     let mut g = c.benchmark_group("composite_640x480_wall");
     g.sample_size(10);
+    let d = data();
     g.throughput(Throughput::Elements((d.bg.len() + d.snow.len()) as u64));
     g.bench_function("cli_file_to_file", |b| {
+        // Inputs written only when this benchmark is selected.
+        let write = |name: &str, ev: &Events| {
+            let mut w = DsecWriter::create(dir.path().join(name), DsecWriteOptions::default())
+                .expect("create");
+            for k in (0..ev.len()).step_by(1 << 20) {
+                w.write(&ev.slice(k..(k + (1 << 20)).min(ev.len())), None)
+                    .expect("write");
+            }
+            w.finish().expect("finish");
+        };
+        write("bg.h5", &d.bg);
+        write("snow.h5", &d.snow);
+        let lum: Vec<u16> = d
+            .frame
+            .luminance
+            .iter()
+            .map(|&v| snowkey::io::images::to_u16(v))
+            .collect();
+        snowkey::io::images::write_grey16_raw(&lum_path, W as usize, H as usize, &lum)
+            .expect("png");
         b.iter(|| {
             let st = std::process::Command::new(exe)
                 .arg("composite")

@@ -116,3 +116,42 @@ fn errors_in_a_later_block_name_the_global_index() {
         }) if index == k
     ));
 }
+
+/// Streams spanning far more than 2^30 µs (the relative-time origin of the per-pixel
+/// state moves several times), with gaps and extreme windows: identical to the reference.
+#[test]
+fn long_time_spans_match_reference() {
+    for seed in 0..40 {
+        let mut r = rng(9000 + seed);
+        let size = SensorSize::new(r.random_range(1..4), r.random_range(1..3));
+        let frame = random_frame(&mut r, size, false);
+        let mut params = random_params(&mut r, false);
+        if r.random_bool(0.5) {
+            params.overlap_window_us = 1 << 29;
+            params.max_occlusion_us = r.random_range(1..=1 << 29);
+        }
+        // Clusters of events around a few far-apart times (up to ~2^33 µs, with gaps).
+        let mut stream = |n: usize| {
+            let mut t: Vec<i64> = (0..n)
+                .map(|_| r.random_range(0..8i64) * (1 << 30) + r.random_range(-3_000..3_000))
+                .collect();
+            t.sort();
+            let mut ev = Events::with_capacity(n);
+            for ti in t {
+                let (x, y) = (
+                    r.random_range(0..size.width),
+                    r.random_range(0..size.height),
+                );
+                ev.push(x, y, ti, r.random_range(0..2));
+            }
+            ev
+        };
+        let bg = stream(300);
+        let snow = stream(60);
+        let got = composite(&bg, &snow, &frame, &params).unwrap();
+        let (ev, labels, counts) = reference(&bg, &snow, &frame, &params);
+        assert_eq!(got.counts, counts, "seed {seed}: counts");
+        assert_eq!(got.labels, labels, "seed {seed}: labels");
+        assert_eq!(got.events, ev, "seed {seed}: events");
+    }
+}

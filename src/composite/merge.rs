@@ -1,5 +1,10 @@
-//! The hot loop of the compositor: one merge pass over decided background events and the
-//! held snow events, with per-pixel state arrays and branch-free output writes.
+//! The hot loops of the compositor, per block of at most [`BLOCK`] decided background
+//! events: (1) decide every background event of the block against the per-pixel state,
+//! applying the snow intervals that start by its time (one cursor), keeping the offsets
+//! of the kept ones; (2) the refractory and contrast rules for the snow events that come
+//! before the block's last background event; (3) merge the two kept lists into the output
+//! by (time, background first). Each loop is short and branch-light, and the block's data
+//! stays in cache between them.
 
 use super::presence::SnowTrack;
 use super::rules::{ThinningStream, INVERT, KEEP};
@@ -31,17 +36,35 @@ pub(super) struct PixelState {
     pub active: Vec<u64>,
     /// Last surviving snow time per pixel and polarity (refractory filter).
     pub refr_last: Vec<i64>,
+    /// Scratch of one block: offsets (in the block) of the kept background events.
+    pub kept_bg: Vec<u16>,
+    /// Scratch of one block: held positions of the kept snow events and their polarity.
+    pub kept_snow: Vec<u32>,
+    pub kept_snow_p: Vec<u8>,
 }
+
+/// Background events decided per block (offsets in a block fit `u16`).
+pub const BLOCK: usize = 1 << 14;
 
 /// Largest window accepted (`w`, `m`): keeps relative ends inside `i32`.
 pub const MAX_WINDOW_US: i64 = 1 << 29;
-/// Move the origin when the background is this far past it.
-const REBASE_AFTER: i64 = 1 << 30;
+/// Move the origin (before applying intervals) when the background is this far past it:
+/// an applied end is at most `t + w + max(w, m) <= t + 2^30` for a background time `t`, so
+/// relative ends stay within `i32::MAX` and are exact.
+const REBASE_AFTER: i64 = (1 << 30) - 1;
 
 #[inline(always)]
 fn rel(v: i64, origin: i64) -> i32 {
     v.saturating_sub(origin)
         .clamp(i32::MIN as i64, i32::MAX as i64) as i32
+}
+
+/// Move the origin of relative ends forward by `d > 0`.
+#[cold]
+fn rebase(occ_end: &mut [i32], d: i64) {
+    for v in occ_end {
+        *v = rel(*v as i64, d);
+    }
 }
 
 /// Global snow indices: next occluded interval to apply, next event to emit.
@@ -120,37 +143,6 @@ impl PixelState {
         self.refr_last.fill(i64::MIN);
     }
 
-    /// Refractory filter, contrast rule and polarity of held snow event `i`.
-    #[inline(always)]
-    fn emit_snow(&mut self, tr: &SnowTrack, i: usize, o: &mut Out<'_>, c: &mut Counts) {
-        let (x, y, t, p) = (tr.x[i], tr.y[i], tr.t[i], tr.p[i]);
-        let px = y as usize * self.width + x as usize;
-        if self.refractory > 0 {
-            let slot = &mut self.refr_last[2 * px + (p & 1) as usize];
-            if *slot != i64::MIN && t.saturating_sub(*slot) < self.refractory {
-                c.snow_refractory += 1;
-                c.snow_dropped += 1;
-                return;
-            }
-            *slot = t;
-        }
-        let f = self.flags[px];
-        let keep = f & KEEP != 0;
-        let inv = (f & INVERT != 0) as u8;
-        o.put(x, y, t, p ^ inv, LABEL_SNOW, keep);
-        c.snow_kept += keep as u64;
-        c.snow_dropped += !keep as u64;
-    }
-
-    /// Move the origin of `occ_end` from `old` to `new` (`new > old`).
-    #[cold]
-    fn rebase(&mut self, old: i64, new: i64) {
-        let d = new - old;
-        for v in &mut self.occ_end {
-            *v = rel(*v as i64, d);
-        }
-    }
-
     /// Emit held snow events from `cur.emit` while their time is `< limit` (all when
     /// `limit == i64::MAX`).
     pub fn emit_snow_before(
@@ -161,19 +153,55 @@ impl PixelState {
         out: &mut Composited,
         c: &mut Counts,
     ) {
+        self.snow_rules(tr, cur, limit, c);
+        let (ks, kp) = (&self.kept_snow, &self.kept_snow_p);
+        append(out, ks.len(), |o| {
+            for (&j, &p) in ks.iter().zip(kp) {
+                let j = j as usize;
+                o.put(tr.x[j], tr.y[j], tr.t[j], p, LABEL_SNOW, true);
+            }
+        });
+    }
+
+    /// Refractory filter, contrast rule and polarity of the held snow events from
+    /// `cur.emit` with time `< limit`: the kept ones go to `kept_snow` / `kept_snow_p`.
+    fn snow_rules(&mut self, tr: &SnowTrack, cur: &mut Cursor, limit: i64, c: &mut Counts) {
         let base = tr.base();
         let start = (cur.emit - base) as usize;
         let stop = start + tr.t[start..].partition_point(|&t| t < limit);
-        append(out, stop - start, |o| {
-            for i in start..stop {
-                self.emit_snow(tr, i, o, c);
-            }
-        });
         cur.emit = base + stop as u64;
+        self.kept_snow.clear();
+        self.kept_snow_p.clear();
+        let n = stop - start;
+        self.kept_snow.resize(n, 0);
+        self.kept_snow_p.resize(n, 0);
+        let (mut k, mut refractory) = (0usize, 0u64);
+        let width = self.width;
+        for j in start..stop {
+            let (x, y, t, p) = (tr.x[j], tr.y[j], tr.t[j], tr.p[j]);
+            let px = y as usize * width + x as usize;
+            if self.refractory > 0 {
+                let slot = &mut self.refr_last[2 * px + (p & 1) as usize];
+                if *slot != i64::MIN && t.saturating_sub(*slot) < self.refractory {
+                    refractory += 1;
+                    continue;
+                }
+                *slot = t;
+            }
+            let f = self.flags[px];
+            self.kept_snow[k] = j as u32;
+            self.kept_snow_p[k] = p ^ ((f & INVERT != 0) as u8);
+            k += (f & KEEP != 0) as usize;
+        }
+        self.kept_snow.truncate(k);
+        self.kept_snow_p.truncate(k);
+        c.snow_kept += k as u64;
+        c.snow_dropped += (n - k) as u64;
+        c.snow_refractory += refractory;
     }
 
     /// Merge the decided background events `bg[range]` (global index `index0 + i`) with
-    /// the snow events before each of them.
+    /// the snow events before each of them, block by block.
     #[allow(clippy::too_many_arguments)]
     pub fn merge_range(
         &mut self,
@@ -185,129 +213,134 @@ impl PixelState {
         out: &mut Composited,
         c: &mut Counts,
     ) {
-        let Some(&t_last) = range.clone().last().map(|i| &bg.t[i]) else {
-            return;
-        };
-        let base = tr.base();
-        let emit = (cur.emit - base) as usize;
-        // Snow emitted here comes before some background event of the range.
-        let n_snow = tr.t[emit..].partition_point(|&t| t < t_last);
-        let extra = range.len() + n_snow;
-        append(out, extra, |o| match self.thin {
-            None => self.merge::<false>(tr, cur, bg, range, index0, o, c),
-            Some(_) => self.merge::<true>(tr, cur, bg, range, index0, o, c),
-        });
+        for start in range.clone().step_by(BLOCK) {
+            let r = start..(start + BLOCK).min(range.end);
+            match self.thin {
+                None => self.decide::<false>(tr, cur, bg, r.clone(), index0, c),
+                Some(_) => self.decide::<true>(tr, cur, bg, r.clone(), index0, c),
+            }
+            self.snow_rules(tr, cur, bg.t[r.end - 1], c);
+            let (kb, ks, kp) = (&self.kept_bg, &self.kept_snow, &self.kept_snow_p);
+            append(out, kb.len() + ks.len(), |o| {
+                merge_out(bg, r.start, kb, tr, ks, kp, o)
+            });
+        }
     }
 
-    #[allow(clippy::too_many_arguments)]
+    /// Decide the background events `bg[range]` (at most [`BLOCK`]): apply the snow
+    /// intervals that start by each one's time, keep it iff its pixel's largest end is
+    /// before it (and, with thinning, its uniform is below the keep probability).
     #[inline(never)]
-    fn merge<const THIN: bool>(
+    fn decide<const THIN: bool>(
         &mut self,
         tr: &SnowTrack,
         cur: &mut Cursor,
         bg: &Events,
         range: std::ops::Range<usize>,
         index0: u64,
-        o: &mut Out<'_>,
         c: &mut Counts,
     ) {
         let base = tr.base();
-        let mut cs = Cursors {
-            apply: (cur.apply - base) as usize,
-            emit: (cur.emit - base) as usize,
-        };
-        let width = self.width;
+        let n = tr.len();
+        let (sx, sy, st, se) = (&tr.x[..], &tr.y[..], &tr.t[..], &tr.end[..]);
+        let mut apply = (cur.apply - base) as usize;
+        let (width, w) = (self.width, self.w);
         let thin = self.thin;
-        let total = range.len() as u64;
+        let total = range.len();
         let (mut occluded, mut thinned) = (0u64, 0u64);
-        let (bx, by, bt, bp) = (&bg.x[..], &bg.y[..], &bg.t[..], &bg.p[..]);
-        let mut origin = match self.origin {
-            Some(o) => o,
-            None => bt[range.start],
-        };
-        let mut next = cs.trigger(tr, self.w);
-        for i in range {
+        let r0 = range.start;
+        let (bx, by, bt) = (
+            &bg.x[range.clone()],
+            &bg.y[range.clone()],
+            &bg.t[range.clone()],
+        );
+        let mut origin = self.origin.unwrap_or(bt[0]);
+        let mut kept = std::mem::take(&mut self.kept_bg);
+        kept.clear();
+        kept.resize(total, 0);
+        let mut k = 0usize;
+        let occ_end = &mut self.occ_end[..];
+        let active = &mut self.active[..];
+        let start_of = |j: usize| st.get(j).map_or(i64::MAX, |&t| t.saturating_sub(w));
+        let mut next = start_of(apply);
+        for i in 0..total {
             let tb = bt[i];
-            if tb - origin > REBASE_AFTER {
-                self.rebase(origin, tb);
-                origin = tb;
-            }
             if tb >= next {
-                self.advance(tr, &mut cs, tb, origin, o, c);
-                next = cs.trigger(tr, self.w);
+                if tb - origin > REBASE_AFTER {
+                    rebase(occ_end, tb - origin);
+                    origin = tb;
+                }
+                let reach = tb.saturating_add(w);
+                while apply < n && st[apply] <= reach {
+                    let px = sy[apply] as usize * width + sx[apply] as usize;
+                    let slot = &mut occ_end[px];
+                    *slot = (*slot).max(rel(se[apply], origin));
+                    active[px >> 6] |= 1 << (px & 63);
+                    apply += 1;
+                }
+                next = start_of(apply);
             }
             let px = by[i] as usize * width + bx[i] as usize;
-            let word = &mut self.active[px >> 6];
+            let word = &mut active[px >> 6];
             let bit = (*word >> (px & 63)) & 1 != 0;
             // Branch-free: with a clear bit read the (hot) slot 0 and ignore it.
-            let e = self.occ_end[if bit { px } else { 0 }];
-            let visible = !bit || e < (tb - origin) as i32;
+            let e = occ_end[if bit { px } else { 0 }];
+            let visible = !bit || (e as i64) < tb - origin;
             *word &= !(((bit & visible) as u64) << (px & 63));
             occluded += !visible as u64;
             let mut keep = visible;
             if THIN {
                 if let Some(th) = &thin {
-                    let pass = th.uniform(index0 + i as u64) < self.keep[px];
+                    let pass = th.uniform(index0 + (r0 + i) as u64) < self.keep[px];
                     thinned += (visible && !pass) as u64;
                     keep &= pass;
                 }
             }
-            o.put(bx[i], by[i], tb, bp[i], LABEL_BACKGROUND, keep);
+            kept[k] = i as u16;
+            k += keep as usize;
         }
+        kept.truncate(k);
+        self.kept_bg = kept;
         self.origin = Some(origin);
-        cur.apply = base + cs.apply as u64;
-        cur.emit = base + cs.emit as u64;
+        cur.apply = base + apply as u64;
         c.background_dropped += occluded + thinned;
         c.background_thinned += thinned;
-        c.background_kept += total - occluded - thinned;
-    }
-
-    /// Move the snow cursors up to background time `tb`: emit the snow before `tb` and
-    /// apply the occluded intervals `[t - w, end]` that start by `tb`.
-    #[inline(always)]
-    fn advance(
-        &mut self,
-        tr: &SnowTrack,
-        cs: &mut Cursors,
-        tb: i64,
-        origin: i64,
-        o: &mut Out<'_>,
-        c: &mut Counts,
-    ) {
-        let n = tr.len();
-        let width = self.width;
-        let (sx, sy, st, se) = (&tr.x[..], &tr.y[..], &tr.t[..], &tr.end[..]);
-        while cs.emit < n && st[cs.emit] < tb {
-            self.emit_snow(tr, cs.emit, o, c);
-            cs.emit += 1;
-        }
-        let reach = tb.saturating_add(self.w);
-        while cs.apply < n && st[cs.apply] <= reach {
-            let j = cs.apply;
-            let px = sy[j] as usize * width + sx[j] as usize;
-            let slot = &mut self.occ_end[px];
-            *slot = (*slot).max(rel(se[j], origin));
-            self.active[px >> 6] |= 1 << (px & 63);
-            cs.apply += 1;
-        }
+        c.background_kept += total as u64 - occluded - thinned;
     }
 }
 
-/// Local (held-buffer) positions of the two snow cursors.
-struct Cursors {
-    apply: usize,
-    emit: usize,
-}
-
-impl Cursors {
-    /// Earliest background time at which one of the cursors moves.
-    #[inline(always)]
-    fn trigger(&self, tr: &SnowTrack, w: i64) -> i64 {
-        let st = &tr.t[..];
-        let a = st
-            .get(self.apply)
-            .map_or(i64::MAX, |&t| t.saturating_sub(w));
-        let e = st.get(self.emit).map_or(i64::MAX, |&t| t.saturating_add(1));
-        a.min(e)
+/// Merge kept background events (offsets `kb` from `bg[r0]`) and kept snow events (held
+/// positions `ks`, output polarities `kp`) by time, background first at equal times.
+#[inline(never)]
+fn merge_out(
+    bg: &Events,
+    r0: usize,
+    kb: &[u16],
+    tr: &SnowTrack,
+    ks: &[u32],
+    kp: &[u8],
+    o: &mut Out<'_>,
+) {
+    let (bx, by, bt, bp) = (&bg.x[r0..], &bg.y[r0..], &bg.t[r0..], &bg.p[r0..]);
+    let (mut a, mut b) = (0usize, 0usize);
+    // Branchy on purpose: a branch-free select of both heads measured 20 % slower.
+    while a < kb.len() && b < ks.len() {
+        let i = kb[a] as usize;
+        let j = ks[b] as usize;
+        if bt[i] <= tr.t[j] {
+            o.put(bx[i], by[i], bt[i], bp[i], LABEL_BACKGROUND, true);
+            a += 1;
+        } else {
+            o.put(tr.x[j], tr.y[j], tr.t[j], kp[b], LABEL_SNOW, true);
+            b += 1;
+        }
+    }
+    for &i in &kb[a..] {
+        let i = i as usize;
+        o.put(bx[i], by[i], bt[i], bp[i], LABEL_BACKGROUND, true);
+    }
+    for (&j, &p) in ks[b..].iter().zip(&kp[b..]) {
+        let j = j as usize;
+        o.put(tr.x[j], tr.y[j], tr.t[j], p, LABEL_SNOW, true);
     }
 }

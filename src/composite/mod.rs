@@ -11,9 +11,10 @@ pub mod presence;
 pub mod rules;
 pub mod stream;
 
+pub use merge::BLOCK;
 pub use presence::{coverage_matte, coverage_to_u16, covered_us, PresenceParams};
 pub use rules::{thinning_uniform, Blend, Polarity, ThinningKey};
-pub use stream::{Compositor, BLOCK};
+pub use stream::Compositor;
 
 use crate::events::{Events, EventsError, Micros, SensorSize};
 use serde::{Deserialize, Serialize};

@@ -12,15 +12,11 @@
 //! background event at `t` is occluded iff `occ_end >= t` (every interval that started by
 //! `t` has been applied, and the union of those covers `t` iff their largest end does).
 
-use super::merge::{Cursor, PixelState};
+use super::merge::{Cursor, PixelState, BLOCK};
 use super::presence::{SnowTrack, MAX_HELD};
 use super::rules::pixel_flags;
 use super::{CompositeError, CompositeParams, Composited, Counts, Frame};
 use crate::events::{Events, EventsError, SensorSize};
-
-/// Background events checked and merged per block in the in-memory fast path (the block
-/// stays in cache between the check and the merge).
-pub const BLOCK: usize = 1 << 14;
 
 /// Streaming operator of §4–§6. Feed with [`push_snow`](Self::push_snow) /
 /// [`push_background`](Self::push_background), collect with [`process`](Self::process),
@@ -97,6 +93,9 @@ impl Compositor {
                 origin: None,
                 active: vec![0; n.div_ceil(64)],
                 refr_last: vec![i64::MIN; 2 * n],
+                kept_bg: Vec::with_capacity(BLOCK),
+                kept_snow: Vec::new(),
+                kept_snow_p: Vec::new(),
             },
             track: SnowTrack::new(frame.size, pp, snow_capacity),
             cur: Cursor::default(),
