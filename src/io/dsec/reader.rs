@@ -346,11 +346,18 @@ impl DsecEventFile {
         let mut t = bt.into_time(path, "events/t", lk.lo, 0)?;
         let (a, b) = self.refine(&lk, &t)?;
         let skip = (lk.i0 - lk.lo) as usize;
-        t.truncate(skip + b);
-        t.drain(..skip + a);
-        for v in &mut t {
-            *v += self.t_offset;
+        // One in-place pass: move the window's times to the front, made absolute (checked,
+        // `t` may be 64-bit), then cut the rest.
+        for i in 0..b - a {
+            let v = t[skip + a + i];
+            let Some(abs) = v.checked_add(self.t_offset) else {
+                let at = lk.i0 + (a + i) as u64;
+                let msg = format!("value {v} at index {at} plus t_offset overflows i64");
+                return Err(h5err(path, "events/t", msg));
+            };
+            t[i] = abs;
         }
+        t.truncate(b - a);
         Ok(Events {
             x: bx.into_u16(path, "events/x", a..b, lk.i0)?,
             y: by.into_u16(path, "events/y", a..b, lk.i0)?,
