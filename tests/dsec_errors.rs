@@ -360,3 +360,30 @@ fn written_file_is_released_while_another_is_open() {
     );
     drop(keep);
 }
+
+/// A Blosc filter whose parameters name an unknown compressor (a fuzz finding: reading it
+/// crashed inside hdf5-metno's filter callback) is refused before any data are read.
+#[test]
+fn blosc_filter_with_unknown_compressor_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = craft(dir.path(), "badcomp.h5", Craft::default());
+    let mut bytes = std::fs::read(&p).unwrap();
+    // cd_values (u32 LE) end with clevel 5, shuffle 1, compressor 5 (zstd): make it 99.
+    let pat: Vec<u8> = [5u32, 1, 5].iter().flat_map(|v| v.to_le_bytes()).collect();
+    let mut hits = 0;
+    for i in 0..bytes.len().saturating_sub(pat.len()) {
+        if bytes[i..i + pat.len()] == pat[..] {
+            bytes[i + 8] = 99;
+            hits += 1;
+        }
+    }
+    assert!(hits >= 1, "filter parameters not found in the crafted file");
+    std::fs::write(&p, &bytes).unwrap();
+    let e = inspect_fails(&p);
+    assert!(
+        e.contains("filter pipeline") && e.contains("corrupt"),
+        "{e}"
+    );
+    let e = DsecEventFile::open(&p).unwrap_err().to_string();
+    assert!(e.contains("filter pipeline"), "{e}");
+}

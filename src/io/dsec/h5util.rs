@@ -40,7 +40,24 @@ fn filter_name(id: i32) -> &'static str {
 
 /// Fail with a clear message when a dataset needs a filter this HDF5 cannot decode.
 pub(crate) fn check_filters(path: &Path, object: &str, ds: &hdf5::Dataset) -> Result<(), IoError> {
-    for f in ds.filters() {
+    // `Dataset::filters()` returns an empty list for a pipeline it cannot parse; reading
+    // such a dataset then reaches hdf5-metno's Blosc callback with parameters it does not
+    // check (an unknown compressor code crashes it). Parse strictly and refuse instead.
+    let dcpl = ds.dcpl().map_err(|e| {
+        h5err(
+            path,
+            object,
+            format!("cannot read its creation properties: {e}"),
+        )
+    })?;
+    let filters = dcpl.get_filters().map_err(|e| {
+        h5err(
+            path,
+            object,
+            format!("has an invalid filter pipeline ({e}); the file is corrupt"),
+        )
+    })?;
+    for f in filters {
         let id = f.id();
         if !hdf5::filters::Filter::get_info(id).decode_enabled {
             let hint = if id == 0x8ECF {
