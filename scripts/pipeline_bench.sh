@@ -89,8 +89,8 @@ run_demo() {
   mkdir -p "$d"
   local n
   n=$("$SNOWKEY" generate "$recipe" --out "$d/dry" --dry-run | grep -o '[0-9]* samples' | head -1 | awk '{print $1}')
-  # Warm-up: renders the cached synthetic scenes (and fills nothing else).
-  "$SNOWKEY" generate "$recipe" --out "$d/warm" --jobs 2 --no-stats >/dev/null 2>&1
+  # Warm-up with known depth: renders the cached synthetic scenes (shared by all runs).
+  "$SNOWKEY" generate "$(demo_recipe)" --out "$d/warm" --jobs 2 --no-stats >/dev/null 2>&1
   local w1 w2
   for j in 1 2; do
     rm -rf "$d/o$j"

@@ -209,7 +209,7 @@ pub fn generate(
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Report, PipelineError> {
     let clear = check_output(recipe, opts)?;
-    let sources = Sources::new(recipe, &opts.out);
+    let sources = Sources::new(recipe, &opts.out).with_workers(opts.jobs);
     let plan = build_plan(&sources)?;
     if clear {
         clear_dataset(&opts.out)?;

@@ -29,7 +29,8 @@ pub struct Sources<'a> {
     pub out: PathBuf,
     clips: Mutex<HashMap<String, Slot<ClipEvents>>>,
     backgrounds: Mutex<HashMap<String, Slot<BackgroundData>>>,
-    onnx: OnceLock<Result<Arc<OnnxSource>, String>>,
+    /// One ONNX session per worker thread (a session runs one inference at a time).
+    onnx: Vec<OnceLock<Result<Arc<OnnxSource>, String>>>,
 }
 
 /// The recipe's ONNX depth network behind the on-disk cache (`<out>/.snowkey/depth-cache`).
@@ -47,8 +48,15 @@ impl<'a> Sources<'a> {
             out: out.to_path_buf(),
             clips: Mutex::default(),
             backgrounds: Mutex::default(),
-            onnx: OnceLock::new(),
+            onnx: vec![OnceLock::new()],
         }
+    }
+
+    /// Use `jobs` worker threads: the ONNX depth network then gets one session per worker
+    /// (sessions are loaded lazily; memory grows by one model per worker that runs one).
+    pub fn with_workers(mut self, jobs: usize) -> Self {
+        self.onnx = (0..jobs.max(1)).map(|_| OnceLock::new()).collect();
+        self
     }
 
     /// Folder of a background in DSEC layout (synthetic scenes: in the scene cache, named
@@ -179,10 +187,12 @@ impl<'a> Sources<'a> {
         })
     }
 
-    /// The ONNX depth source, loaded once.
+    /// The ONNX depth source of the calling worker thread, loaded once per worker. Every
+    /// session computes the same maps (CPU inference is deterministic), so which worker
+    /// runs a sample does not change its output.
     pub fn onnx(&self) -> Result<Arc<OnnxSource>, PipelineError> {
-        let r = self
-            .onnx
+        let k = rayon::current_thread_index().unwrap_or(0) % self.onnx.len();
+        let r = self.onnx[k]
             .get_or_init(|| self.load_onnx().map(Arc::new).map_err(|e| e.to_string()));
         r.clone().map_err(PipelineError::Stage)
     }
