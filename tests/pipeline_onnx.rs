@@ -30,7 +30,11 @@ fn onnx_depth_gives_identical_datasets_for_jobs_1_and_2() {
         .arg(d.path().join("tiny.onnx"))
         .output()
         .expect("run python (set SNOWKEY_PYTHON or `make venv`)");
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     ok(d.path(), &["--out", "j1/ds", "--jobs", "1", "--no-stats"]);
     ok(d.path(), &["--out", "j2/ds", "--jobs", "2", "--no-stats"]);
     assert_eq!(samples_in(&d.path().join("j1/ds")), 6);

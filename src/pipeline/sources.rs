@@ -192,8 +192,8 @@ impl<'a> Sources<'a> {
     /// runs a sample does not change its output.
     pub fn onnx(&self) -> Result<Arc<OnnxSource>, PipelineError> {
         let k = rayon::current_thread_index().unwrap_or(0) % self.onnx.len();
-        let r = self.onnx[k]
-            .get_or_init(|| self.load_onnx().map(Arc::new).map_err(|e| e.to_string()));
+        let r =
+            self.onnx[k].get_or_init(|| self.load_onnx().map(Arc::new).map_err(|e| e.to_string()));
         r.clone().map_err(PipelineError::Stage)
     }
 
