@@ -6,10 +6,22 @@ use assert_cmd::Command;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+/// The shared DSEC fixture: `SNOWKEY_FIXTURES`, else `../shared/fixtures` next to the
+/// repository, else two levels up (a worktree under `wt/`), as the Makefile looks.
 pub fn fixture_seq() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join(std::env::var("SNOWKEY_FIXTURES").unwrap_or_else(|_| "../shared/fixtures".into()))
-        .join("dsec/zurich_synth_00_a")
+    let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let mut roots: Vec<PathBuf> = std::env::var("SNOWKEY_FIXTURES")
+        .map(|v| vec![repo.join(v)])
+        .unwrap_or_default();
+    roots.extend([
+        repo.join("../shared/fixtures"),
+        repo.join("../../shared/fixtures"),
+    ]);
+    roots
+        .iter()
+        .map(|r| r.join("dsec/zurich_synth_00_a"))
+        .find(|p| p.is_dir())
+        .unwrap_or_else(|| panic!("DSEC fixture not found under {roots:?}; set SNOWKEY_FIXTURES"))
 }
 
 pub const RECIPE: &str = r#"version = 1
