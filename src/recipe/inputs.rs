@@ -272,13 +272,13 @@ pub fn estimate_bytes(recipe: &Recipe, rep: &InputReport) -> u64 {
         super::WindowRule::Fixed(l) => l.0 as f64,
         _ => 10_000.0,
     };
-    let per_sample = IMAGE_BYTES as f64
-        + if recipe.layout == super::Layout::Evsnow {
-            VOXEL_BYTES as f64
-        } else {
-            0.0
-        }
-        + rate * 1.5 * window_us * 14.0;
+    // DSEC-like layout: no voxel grid, but the events twice (the sample's part and the
+    // sequence's events.h5).
+    let (voxel, event_copies) = match recipe.layout {
+        super::Layout::Evsnow => (VOXEL_BYTES as f64, 1.0),
+        super::Layout::Dsec => (0.0, 2.0),
+    };
+    let per_sample = IMAGE_BYTES as f64 + voxel + event_copies * rate * 1.5 * window_us * 14.0;
     let samples: u64 = recipe
         .splits
         .iter()
