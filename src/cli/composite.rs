@@ -94,13 +94,18 @@ pub fn run(args: Args) -> Result<()> {
     let mut c = Compositor::new(&frame, &params, 0).context("cannot set up the compositor")?;
     let mut w = OutWriter::new(&a.out, bg_offset);
     let look = params.presence().look_ahead().0;
+    // The compositor decides a background event once it has seen the snow up to
+    // t + w + m; read the snow that far ahead of the background.
+    let ahead = params
+        .overlap_window_us
+        .saturating_add(params.max_occlusion_us);
     let mut matte_snow = Events::new();
     let (mut bg_last, mut snow_last) = (i64::MIN, i64::MIN);
     let (mut bg_done, mut snow_done) = (false, false);
     let mut out = Composited::default();
     let batch = a.batch.max(1);
     loop {
-        if !snow_done && (bg_done || snow_last <= bg_last.saturating_add(look)) {
+        if !snow_done && (bg_done || snow_last <= bg_last.saturating_add(ahead)) {
             match snow
                 .next_batch(batch)
                 .with_context(|| a.snow.display().to_string())?
