@@ -387,3 +387,28 @@ fn blosc_filter_with_unknown_compressor_is_refused() {
     let e = DsecEventFile::open(&p).unwrap_err().to_string();
     assert!(e.contains("filter pipeline"), "{e}");
 }
+
+/// A Blosc chunk whose header disagrees with the chunk (another fuzz finding: such a
+/// header made hdf5-metno's Blosc callback hand HDF5 freed memory) is refused, naming the
+/// dataset and the chunk, before HDF5 decodes it.
+#[test]
+fn blosc_chunk_header_that_disagrees_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = craft(dir.path(), "badhead.h5", Craft::default());
+    let mut bytes = std::fs::read(&p).unwrap();
+    // Chunks of events/t: Blosc version 2, typesize 4, nbytes 4096 (1024 u32 values).
+    let mut hits = 0;
+    for i in 4..bytes.len().saturating_sub(4) {
+        if bytes[i - 4] == 2 && bytes[i - 1] == 4 && bytes[i..i + 4] == 4096u32.to_le_bytes() {
+            bytes[i..i + 4].copy_from_slice(&8192u32.to_le_bytes());
+            hits += 1;
+        }
+    }
+    assert!(hits >= 1, "no Blosc chunk header found in the crafted file");
+    std::fs::write(&p, &bytes).unwrap();
+    let e = inspect_fails(&p);
+    assert!(
+        e.contains("`events/t`") && e.contains("Blosc header"),
+        "{e}"
+    );
+}

@@ -544,3 +544,64 @@ impl Buf {
         }
     }
 }
+
+/// Check the Blosc headers of the chunks holding elements `r` of a dataset filtered by
+/// Blosc alone, before HDF5's filter pipeline decodes them: the header must announce
+/// exactly one chunk of bytes, its stored size, and a block size within that. hdf5-metno's
+/// Blosc callback trusts these fields (a fuzzed file made it read freed memory), so a
+/// chunk that fails the check is an error naming the dataset and the chunk.
+pub(crate) fn check_blosc_chunks(
+    path: &Path,
+    ds: &hdf5::Dataset,
+    object: &str,
+    r: Range<u64>,
+) -> Result<(), IoError> {
+    let Some(chunk) = ds.chunk().and_then(|c| c.first().copied()) else {
+        return Ok(());
+    };
+    if r.start >= r.end || chunk == 0 {
+        return Ok(());
+    }
+    let typesize = ds.dtype().map(|d| d.size()).unwrap_or(0) as u64;
+    let base = ds.file().map(|f| f.userblock()).unwrap_or(0);
+    let fh = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
+    let col = FastColumn {
+        ds: ds.clone(),
+        file: Arc::new(fh),
+        base,
+        chunk: chunk as u64,
+        typesize: typesize as usize,
+        len: r.end,
+        blosc: true,
+        object: object.to_string(),
+        cache: Mutex::new(Vec::new()),
+    };
+    let expect = chunk as u64 * typesize;
+    for c in r.start / col.chunk..=(r.end - 1) / col.chunk {
+        let Some((off, size, mask)) = col.locate(path, c)? else {
+            continue;
+        };
+        if mask & 1 != 0 {
+            continue; // Blosc was skipped for this chunk: stored as is
+        }
+        let bad = |m: String| h5err(path, object, format!("chunk {c}: {m} (corrupt file)"));
+        let mut head = [0u8; 16];
+        if size < 16 {
+            return Err(bad(format!(
+                "{size} stored bytes cannot hold a Blosc header"
+            )));
+        }
+        col.file
+            .read_exact_at(&mut head, off)
+            .map_err(|e| bad(format!("reading its header at offset {off} failed: {e}")))?;
+        let rd = |i: usize| u32::from_le_bytes([head[i], head[i + 1], head[i + 2], head[i + 3]]);
+        let (nbytes, blocksize, cbytes) = (rd(4) as u64, rd(8) as u64, rd(12) as u64);
+        if nbytes != expect || cbytes != size || blocksize == 0 || blocksize > nbytes {
+            return Err(bad(format!(
+                "Blosc header says {nbytes} bytes in blocks of {blocksize}, stored in \
+                 {cbytes}; the chunk is {expect} bytes stored in {size}"
+            )));
+        }
+    }
+    Ok(())
+}

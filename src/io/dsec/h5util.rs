@@ -144,6 +144,8 @@ pub(crate) struct IntColumn {
     pub ty: IntType,
     pub len: u64,
     pub object: String,
+    /// Filtered by Blosc alone: chunk headers are checked before HDF5 decodes them.
+    pub blosc_only: bool,
 }
 
 impl IntColumn {
@@ -169,11 +171,14 @@ impl IntColumn {
         }
         let ty = int_type(path, object, &ds)?;
         check_filters(path, object, &ds)?;
+        let filters = ds.filters();
+        let blosc_only = filters.len() == 1 && filters[0].id() == 32001;
         Ok(Self {
             ds,
             ty,
             len: shape[0] as u64,
             object: object.to_string(),
+            blosc_only,
         })
     }
 
@@ -238,6 +243,9 @@ impl IntColumn {
         }
         if r.start == r.end {
             return Ok(Vec::new());
+        }
+        if self.blosc_only {
+            super::fastread::check_blosc_chunks(path, &self.ds, &self.object, r.clone())?;
         }
         let sel = r.start as usize..r.end as usize;
         self.ds
