@@ -73,7 +73,9 @@ fn decode_zstd(raw: &[u8], dest: &mut [u8]) -> Option<()> {
     let typesize = raw[3] as usize;
     let nbytes = dest.len();
     let blocksize = rd32(raw, 8)?;
-    if blocksize == 0 || typesize == 0 {
+    // Blosc never makes blocks larger than the buffer; a header that says so is corrupt
+    // (and would size the scratch buffer from the file: a fuzz finding).
+    if blocksize == 0 || typesize == 0 || blocksize > nbytes {
         return None;
     }
     let nblocks = nbytes.div_ceil(blocksize);
@@ -177,7 +179,50 @@ fn unshuffle(typesize: usize, src: &[u8], dest: &mut [u8]) {
 
 #[cfg(test)]
 mod tests {
-    use super::unshuffle;
+    use super::{decode, unshuffle};
+
+    /// zstd + shuffle, as DSEC and snowkey write it.
+    fn compress(src: &[u8], typesize: usize) -> Vec<u8> {
+        let mut out = vec![0u8; src.len() + 64];
+        // SAFETY: live buffers of the lengths passed, a NUL-terminated compressor name.
+        let n = unsafe {
+            blosc_src::blosc_compress_ctx(
+                5,
+                1,
+                typesize,
+                src.len(),
+                src.as_ptr().cast(),
+                out.as_mut_ptr().cast(),
+                out.len(),
+                c"zstd".as_ptr(),
+                0,
+                1,
+            )
+        };
+        assert!(n > 0);
+        out.truncate(n as usize);
+        out
+    }
+
+    #[test]
+    fn zstd_round_trip_and_corrupt_headers() {
+        let src: Vec<u8> = (0..40_000u32).flat_map(|i| (i / 7).to_le_bytes()).collect();
+        let raw = compress(&src, 4);
+        let mut got = vec![0u8; src.len()];
+        decode(&raw, &mut got).unwrap();
+        assert_eq!(got, src);
+        // A block size beyond the buffer (a fuzz finding: it sized a scratch buffer from
+        // the file) and a zero block size are errors, not allocations.
+        for bs in [u32::MAX >> 1, src.len() as u32 + 1, 0] {
+            let mut bad = raw.clone();
+            bad[8..12].copy_from_slice(&bs.to_le_bytes());
+            assert!(decode(&bad, &mut got).is_err(), "block size {bs}");
+        }
+        // Truncated anywhere: an error.
+        for cut in [0, 15, 16, raw.len() / 2, raw.len() - 1] {
+            assert!(decode(&raw[..cut], &mut got).is_err(), "cut at {cut}");
+        }
+    }
 
     #[test]
     fn unshuffle_matches_definition() {
