@@ -412,3 +412,17 @@ fn blosc_chunk_header_that_disagrees_is_refused() {
         "{e}"
     );
 }
+
+/// A fuzzed file (kept in tests/data/fuzz) whose `events/t` lost its filter pipeline while
+/// its chunks stayed Blosc-compressed: libhdf5 read past the 1280 stored bytes of a chunk
+/// it took for 4096 unfiltered ones. Now refused before HDF5 reads it.
+#[test]
+fn unfiltered_chunk_smaller_than_a_chunk_is_refused() {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/fuzz/hdf5_chunk_larger_than_stored.h5");
+    let e = inspect_fails(&p);
+    assert!(
+        e.contains("`events/t`") && e.contains("unfiltered chunk is 4096 bytes"),
+        "{e}"
+    );
+}

@@ -545,16 +545,18 @@ impl Buf {
     }
 }
 
-/// Check the Blosc headers of the chunks holding elements `r` of a dataset filtered by
-/// Blosc alone, before HDF5's filter pipeline decodes them: the header must announce
-/// exactly one chunk of bytes, its stored size, and a block size within that. hdf5-metno's
-/// Blosc callback trusts these fields (a fuzzed file made it read freed memory), so a
-/// chunk that fails the check is an error naming the dataset and the chunk.
-pub(crate) fn check_blosc_chunks(
+/// Check the chunks holding elements `r` of a chunked 1-D dataset before HDF5 reads them:
+/// unfiltered (`blosc` false), each stored chunk must be exactly one chunk of bytes; filtered
+/// by Blosc alone, its header must announce one chunk of bytes, its stored size, and a block
+/// size within that. libhdf5 and hdf5-metno's Blosc callback trust these sizes (fuzzed files
+/// made them read past a buffer and read freed memory), so a chunk that fails the check is
+/// an error naming the dataset and the chunk.
+pub(crate) fn check_chunks(
     path: &Path,
     ds: &hdf5::Dataset,
     object: &str,
     r: Range<u64>,
+    blosc: bool,
 ) -> Result<(), IoError> {
     let Some(chunk) = ds.chunk().and_then(|c| c.first().copied()) else {
         return Ok(());
@@ -572,7 +574,7 @@ pub(crate) fn check_blosc_chunks(
         chunk: chunk as u64,
         typesize: typesize as usize,
         len: r.end,
-        blosc: true,
+        blosc,
         object: object.to_string(),
         cache: Mutex::new(Vec::new()),
     };
@@ -581,10 +583,16 @@ pub(crate) fn check_blosc_chunks(
         let Some((off, size, mask)) = col.locate(path, c)? else {
             continue;
         };
-        if mask & 1 != 0 {
-            continue; // Blosc was skipped for this chunk: stored as is
-        }
         let bad = |m: String| h5err(path, object, format!("chunk {c}: {m} (corrupt file)"));
+        if !blosc || mask & 1 != 0 {
+            // Stored as is (no filter, or Blosc skipped for this chunk).
+            if size != expect {
+                return Err(bad(format!(
+                    "stored in {size} bytes, but an unfiltered chunk is {expect} bytes"
+                )));
+            }
+            continue;
+        }
         let mut head = [0u8; 16];
         if size < 16 {
             return Err(bad(format!(

@@ -144,8 +144,9 @@ pub(crate) struct IntColumn {
     pub ty: IntType,
     pub len: u64,
     pub object: String,
-    /// Filtered by Blosc alone: chunk headers are checked before HDF5 decodes them.
-    pub blosc_only: bool,
+    /// Chunked and unfiltered (`Some(false)`) or filtered by Blosc alone (`Some(true)`):
+    /// chunk sizes and Blosc headers are checked before HDF5 reads them.
+    pub guard: Option<bool>,
 }
 
 impl IntColumn {
@@ -172,13 +173,17 @@ impl IntColumn {
         let ty = int_type(path, object, &ds)?;
         check_filters(path, object, &ds)?;
         let filters = ds.filters();
-        let blosc_only = filters.len() == 1 && filters[0].id() == 32001;
+        let guard = match (ds.chunk().is_some(), filters.as_slice()) {
+            (true, []) => Some(false),
+            (true, [f]) if f.id() == 32001 => Some(true),
+            _ => None,
+        };
         Ok(Self {
             ds,
             ty,
             len: shape[0] as u64,
             object: object.to_string(),
-            blosc_only,
+            guard,
         })
     }
 
@@ -244,8 +249,8 @@ impl IntColumn {
         if r.start == r.end {
             return Ok(Vec::new());
         }
-        if self.blosc_only {
-            super::fastread::check_blosc_chunks(path, &self.ds, &self.object, r.clone())?;
+        if let Some(blosc) = self.guard {
+            super::fastread::check_chunks(path, &self.ds, &self.object, r.clone(), blosc)?;
         }
         let sel = r.start as usize..r.end as usize;
         self.ds
