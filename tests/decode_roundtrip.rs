@@ -172,3 +172,31 @@ fn hdf5_sources_grow_their_size_to_fit_the_data() {
         assert!(got.validate_inside(size).is_ok(), "{name}");
     }
 }
+
+/// A coordinate of 65535 fits no `u16` sensor size: reading it is an error naming the
+/// dataset, not an event outside the reported size (fuzz finding).
+#[test]
+fn hdf5_coordinate_65535_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let ev = Events {
+        x: vec![3, 65535],
+        y: vec![0, 5],
+        t: vec![10, 20],
+        p: vec![1, 0],
+    };
+    for (name, fmt, object) in [
+        ("a.h5", Format::DsecH5, "events/x"),
+        ("b.h5", Format::EvsnowH5, "`x`"),
+    ] {
+        let path = dir.path().join(name);
+        let mut sink = create_sink(&path, Some(fmt), SensorSize::new(640, 480)).unwrap();
+        sink.write(&ev).unwrap();
+        sink.finish().unwrap();
+        let opts = OpenOptions {
+            format: Some(fmt),
+            ..Default::default()
+        };
+        let e = read_all(&path, &opts).unwrap_err().to_string();
+        assert!(e.contains(object) && e.contains("65535"), "{name}: {e}");
+    }
+}

@@ -137,6 +137,7 @@ impl EventSource for EvsnowH5Reader {
         self.next = b;
         // The file carries no size (as in DSEC): grow the declared one if the data exceed it.
         let (mx, my) = (ev.x.iter().copied().max(), ev.y.iter().copied().max());
+        crate::io::dsec::check_fits(&self.path, "", mx, my)?;
         self.sensor = crate::io::dsec::grow_to_fit(self.sensor, mx, my);
         Ok(Some(ev))
     }

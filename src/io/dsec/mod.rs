@@ -11,6 +11,7 @@ pub mod report;
 mod sequence;
 mod writer;
 
+pub(crate) use reader::check_fits;
 pub use reader::{grow_to_fit, DsecEventFile, DsecSource, DsecSummary, DSEC_SENSOR};
 pub use rectify::{read_rectify_map, rectify, write_rectify_map, RectifyMap};
 pub use sequence::{read_disparity_png, DsecSequence, Exposure};

@@ -470,6 +470,27 @@ impl DsecSummary {
 }
 
 /// `base`, grown so that pixel `(max_x, max_y)` lies inside it.
+/// An error when a coordinate is 65535: no `u16` sensor size (at most 65535 pixels, so
+/// coordinates up to 65534) can hold it (a fuzz finding: such an event was reported
+/// outside its source's size).
+pub(crate) fn check_fits(
+    path: &Path,
+    prefix: &str,
+    max_x: Option<u16>,
+    max_y: Option<u16>,
+) -> Result<(), IoError> {
+    for (axis, m) in [("x", max_x), ("y", max_y)] {
+        if m == Some(u16::MAX) {
+            return Err(h5err(
+                path,
+                &format!("{prefix}{axis}"),
+                "holds 65535, beyond the largest sensor (65535 pixels: coordinates 0..=65534)",
+            ));
+        }
+    }
+    Ok(())
+}
+
 pub fn grow_to_fit(base: SensorSize, max_x: Option<u16>, max_y: Option<u16>) -> SensorSize {
     let w = max_x.map_or(0, |v| v as u32 + 1);
     let h = max_y.map_or(0, |v| v as u32 + 1);
@@ -635,6 +656,7 @@ impl EventSource for DsecSource {
         self.next = b;
         // DSEC files carry no size: grow the declared one if the data exceed it.
         let (mx, my) = (ev.x.iter().copied().max(), ev.y.iter().copied().max());
+        check_fits(&self.file.path, "events/", mx, my)?;
         self.file.sensor = grow_to_fit(self.file.sensor, mx, my);
         Ok(Some(ev))
     }
