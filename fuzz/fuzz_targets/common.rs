@@ -35,3 +35,32 @@ pub fn drain(mut src: Box<dyn EventSource>) -> Events {
     assert!(all.p.iter().all(|&p| p <= 1));
     all
 }
+
+/// The body of the word-decoder targets (`evt3`, `evt2`, `dat`): 2 bytes of sensor size and
+/// 1 byte of split position, then words of `$word` bytes. No panics; events inside the
+/// sensor; decoding in two blocks split at any word boundary equals decoding in one, so
+/// the decoder's state carries correctly across blocks.
+#[macro_export]
+macro_rules! split_decoder_target {
+    ($decoder:ty, $word:expr) => {
+        libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+            if data.len() < 3 {
+                return;
+            }
+            let size = common::size_from(data[0], data[1]);
+            let split = data[2] as usize * $word;
+            let body = &data[3..];
+            let body = &body[..body.len() - body.len() % $word];
+            let mut one = snowkey::Events::new();
+            <$decoder>::new(size).decode(body, &mut one);
+            let mut two = snowkey::Events::new();
+            let mut d = <$decoder>::new(size);
+            let (a, b) = body.split_at(split.min(body.len()));
+            d.decode(a, &mut two);
+            d.decode(b, &mut two);
+            assert!(one == two, "block split changes the result");
+            assert!(one.validate_inside(size).is_ok());
+            assert!(one.p.iter().all(|&p| p <= 1));
+        });
+    };
+}

@@ -2,29 +2,7 @@
 //! word boundary) equals decoding in one, so state carries correctly across blocks.
 #![no_main]
 
-use libfuzzer_sys::fuzz_target;
-use snowkey::io::prophesee::DatDecoder;
-use snowkey::Events;
-
 #[path = "common.rs"]
 mod common;
 
-fuzz_target!(|data: &[u8]| {
-    if data.len() < 3 {
-        return;
-    }
-    let size = common::size_from(data[0], data[1]);
-    let split = data[2] as usize * 8;
-    let body = &data[3..];
-    let body = &body[..body.len() - body.len() % 8];
-    let mut one = Events::new();
-    DatDecoder::new(size).decode(body, &mut one);
-    let mut two = Events::new();
-    let mut d = DatDecoder::new(size);
-    let (a, b) = body.split_at(split.min(body.len()));
-    d.decode(a, &mut two);
-    d.decode(b, &mut two);
-    assert!(one == two, "block split changes the result");
-    assert!(one.validate_inside(size).is_ok());
-    assert!(one.p.iter().all(|&p| p <= 1));
-});
+split_decoder_target!(snowkey::io::prophesee::DatDecoder, 8);
