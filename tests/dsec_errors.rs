@@ -426,3 +426,24 @@ fn unfiltered_chunk_smaller_than_a_chunk_is_refused() {
         "{e}"
     );
 }
+
+/// An `ms_to_idx` far longer than the recording (a fuzz finding: its declared shape made
+/// the reader allocate for it) is refused before it is read.
+#[test]
+fn ms_to_idx_longer_than_the_recording_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    // Events span 15 ms; 200 000 entries would be more than three minutes.
+    let p = craft(
+        dir.path(),
+        "long_ms.h5",
+        Craft {
+            ms_to_idx: Some(vec![5000; 200_000]),
+            ..Default::default()
+        },
+    );
+    let e = inspect_fails(&p);
+    assert!(
+        e.contains("`ms_to_idx`") && e.contains("200000 entries"),
+        "{e}"
+    );
+}

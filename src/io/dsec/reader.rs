@@ -2,7 +2,7 @@
 //! `ms_to_idx`, and a streaming [`EventSource`].
 
 use super::fastread::{self, Buf, FastColumn};
-use super::h5util::{self, h5err, IntColumn};
+use super::h5util::{self, h5err, IntColumn, IntType};
 use crate::events::{Events, Micros, SensorSize};
 use crate::io::{EventSource, IoError};
 use std::ops::Range;
@@ -69,7 +69,15 @@ impl DsecEventFile {
             None
         };
         let t_offset = read_t_offset(path, &file)?;
-        let ms_to_idx = read_ms_to_idx(path, &file, t.len)?;
+        // ms_to_idx has one entry per millisecond of the recording: bound its length by the
+        // last event's time (plus a minute) before reading it, so a corrupt shape cannot
+        // make the reader allocate for it (a fuzz finding).
+        let span_ms = match t.len {
+            0 => 0,
+            n => h5util::read_time(path, &t, n - 1..n, 0)?[0].max(0) / 1000,
+        };
+        let max_ms = (span_ms as u64).saturating_add(60_001).min(MAX_MS_TO_IDX);
+        let ms_to_idx = read_ms_to_idx(path, &file, t.len, max_ms)?;
         let fast = fast_columns(path, &file, [&x, &y, &t, &p])?;
         let mut me = Self {
             path: path.to_path_buf(),
@@ -583,19 +591,24 @@ fn read_t_offset(path: &Path, file: &hdf5::File) -> Result<i64, IoError> {
 }
 
 /// `ms_to_idx`: 1-D integer, non-decreasing, every entry <= the event count.
-fn read_ms_to_idx(path: &Path, file: &hdf5::File, n: u64) -> Result<Vec<u64>, IoError> {
+fn read_ms_to_idx(path: &Path, file: &hdf5::File, n: u64, max: u64) -> Result<Vec<u64>, IoError> {
     let c = IntColumn::open(path, file, "ms_to_idx")?;
-    if c.len > MAX_MS_TO_IDX {
+    if c.len > max {
         return Err(h5err(
             path,
             "ms_to_idx",
             format!(
-                "has {} entries, more than the {MAX_MS_TO_IDX} accepted",
+                "has {} entries, more than the {max} accepted (one per millisecond up to the \
+                 last event, plus a minute); the file is corrupt",
                 c.len
             ),
         ));
     }
-    let v = c.read_conv(path, 0..c.len, "an event index", |v| u64::try_from(v).ok())?;
+    let v = if c.ty == IntType::U64 {
+        c.read_native::<u64>(path, 0..c.len)? // DSEC's own type: no conversion copy
+    } else {
+        c.read_conv(path, 0..c.len, "an event index", |v| u64::try_from(v).ok())?
+    };
     for (i, w) in v.windows(2).enumerate() {
         if w[1] < w[0] {
             return Err(h5err(
