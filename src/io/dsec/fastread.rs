@@ -371,24 +371,10 @@ pub(crate) fn to_polarity(
             ty,
             start,
             "polarity must be 0, 1 or -1",
-            |v| match v {
-                -1 | 0 => Some(0u8),
-                1 => Some(1u8),
-                _ => None,
-            },
+            super::h5util::polarity_of,
         )?
     };
-    if let Some(i) = v.iter().position(|&p| p > 1) {
-        return Err(h5err(
-            path,
-            object,
-            format!(
-                "value {} at index {} is not a polarity (0 = OFF, 1 = ON)",
-                v[i],
-                start + i as u64
-            ),
-        ));
-    }
+    super::h5util::check_polarity(path, object, &v, start)?;
     Ok(v)
 }
 
@@ -513,17 +499,7 @@ impl Buf {
             Buf::U8(mut v) => {
                 v.truncate(r.end);
                 v.drain(..r.start);
-                if let Some(i) = v.iter().position(|&x| x > 1) {
-                    return Err(h5err(
-                        p,
-                        o,
-                        format!(
-                            "value {} at index {} is not a polarity (0 = OFF, 1 = ON)",
-                            v[i],
-                            start + (r.start + i) as u64
-                        ),
-                    ));
-                }
+                super::h5util::check_polarity(p, o, &v, start + r.start as u64)?;
                 Ok(v)
             }
             b => to_polarity(p, o, b.cut(r.clone()), b.ty(), start + r.start as u64),

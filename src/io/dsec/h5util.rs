@@ -317,32 +317,43 @@ pub(crate) fn read_u16(path: &Path, c: &IntColumn, r: Range<u64>) -> Result<Vec<
 }
 
 /// Read a polarity column as `u8`: values 0/1, or -1/1 (-1 mapped to 0).
+/// A stored polarity value as 0 (OFF; stored 0 or -1) or 1 (ON); `None` for anything else.
+pub(crate) fn polarity_of(v: i128) -> Option<u8> {
+    match v {
+        -1 | 0 => Some(0),
+        1 => Some(1),
+        _ => None,
+    }
+}
+
+/// An error naming the first value of `v` that is not 0 or 1 (`start`: index of `v[0]`).
+pub(crate) fn check_polarity(
+    path: &Path,
+    object: &str,
+    v: &[u8],
+    start: u64,
+) -> Result<(), IoError> {
+    match v.iter().position(|&p| p > 1) {
+        Some(i) => Err(h5err(
+            path,
+            object,
+            format!(
+                "value {} at index {} is not a polarity (0 = OFF, 1 = ON)",
+                v[i],
+                start + i as u64
+            ),
+        )),
+        None => Ok(()),
+    }
+}
+
 pub(crate) fn read_polarity(path: &Path, c: &IntColumn, r: Range<u64>) -> Result<Vec<u8>, IoError> {
     let v = if c.ty == IntType::U8 {
         c.read_native::<u8>(path, r.clone())?
     } else {
-        c.read_conv(
-            path,
-            r.clone(),
-            "polarity must be 0, 1 or -1",
-            |v| match v {
-                -1 | 0 => Some(0u8),
-                1 => Some(1u8),
-                _ => None,
-            },
-        )?
+        c.read_conv(path, r.clone(), "polarity must be 0, 1 or -1", polarity_of)?
     };
-    if let Some(i) = v.iter().position(|&p| p > 1) {
-        return Err(h5err(
-            path,
-            &c.object,
-            format!(
-                "value {} at index {} is not a polarity (0 = OFF, 1 = ON)",
-                v[i],
-                r.start + i as u64
-            ),
-        ));
-    }
+    check_polarity(path, &c.object, &v, r.start)?;
     Ok(v)
 }
 
