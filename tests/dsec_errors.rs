@@ -447,3 +447,17 @@ fn ms_to_idx_longer_than_the_recording_is_refused() {
         "{e}"
     );
 }
+
+/// Fuzz finding 8: a compact `u16` dataset whose layout message holds 2 bytes of data for
+/// 3000 elements; libhdf5 1.10 copied past the buffer on `H5Dread`. Now refused when the
+/// dataset is opened.
+#[test]
+fn compact_dataset_smaller_than_its_shape_is_refused() {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/fuzz/hdf5_compact_smaller_than_shape.h5");
+    let e = inspect_fails(&p);
+    assert!(
+        e.contains("`events/y`") && e.contains("compact with 2 bytes stored") && e.contains("6000"),
+        "{e}"
+    );
+}

@@ -188,3 +188,38 @@ def test_out_of_range_values_are_errors(tmp_path):
     r = run_snowkey("inspect", "--json", path, check=False)
     assert r.returncode == 1
     assert "events/x" in r.stderr and "70000" in r.stderr and "777" in r.stderr
+
+
+@pytest.mark.parametrize("layout", ["contiguous", "compact"])
+def test_unchunked_layouts_read_exactly(tmp_path, layout):
+    """Unchunked datasets (contiguous, and compact for small files) pass the layout check
+    that guards libhdf5's contiguous/compact reads against corrupt layout messages."""
+    n = 1500 if layout == "compact" else 200_000  # compact data must fit in 64 KiB
+    rng = np.random.default_rng(11)
+    x = rng.integers(0, 640, n).astype("u2")
+    y = rng.integers(0, 480, n).astype("u2")
+    t = np.sort(rng.integers(0, 900_000, n)).astype("u4")
+    p = rng.integers(0, 2, n).astype("u1")
+    path = tmp_path / f"{layout}.h5"
+    with h5py.File(path, "w") as f:
+        g = f.create_group("events")
+        for name, a in [("x", x), ("y", y), ("t", t), ("p", p)]:
+            if layout == "compact":
+                space = h5py.h5s.create_simple((n,))
+                dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
+                dcpl.set_layout(h5py.h5d.COMPACT)
+                tid = h5py.h5t.py_create(a.dtype)
+                h5py.h5d.create(g.id, name.encode(), tid, space, dcpl=dcpl).write(
+                    h5py.h5s.ALL, h5py.h5s.ALL, a)
+            else:
+                g.create_dataset(name, data=a)
+        ms = np.searchsorted(t, np.arange(int(t[-1]) // 1000 + 1) * 1000, side="left")
+        f.create_dataset("ms_to_idx", data=ms.astype(np.uint64))
+        f["t_offset"] = np.int64(1000)
+    with h5py.File(path) as f:
+        want = h5py.h5d.COMPACT if layout == "compact" else h5py.h5d.CONTIGUOUS
+        assert f["events/x"].id.get_create_plist().get_layout() == want
+    got = json.loads(run_snowkey("inspect", "--json", path).stdout)
+    assert got["events"] == n
+    assert got["sum_x"] == int(x.sum()) and got["sum_y"] == int(y.sum())
+    assert got["t_first"] == int(t[0]) + 1000 and got["t_last"] == int(t[-1]) + 1000

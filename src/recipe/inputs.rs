@@ -173,25 +173,10 @@ fn dsec_sequence(
 }
 
 fn events_header(p: &Path) -> Result<(u64, i64), String> {
-    let f = hdf5::File::open(p).map_err(|e| format!("not an HDF5 file: {e}"))?;
-    let t = f
-        .dataset("events/t")
-        .map_err(|_| "missing dataset `events/t` (not a DSEC events.h5)".to_string())?;
-    for d in ["events/x", "events/y", "events/p", "ms_to_idx", "t_offset"] {
-        f.dataset(d)
-            .map_err(|_| format!("missing dataset `{d}` (not a DSEC events.h5)"))?;
-    }
-    let n = t.size() as u64;
-    let last = if n > 0 {
-        t.read_slice_1d::<i64, _>(n as usize - 1..n as usize)
-            .map_err(|e| format!("`events/t`: {e}"))?
-            .first()
-            .copied()
-            .unwrap_or(0)
-    } else {
-        0
-    };
-    Ok((n, last))
+    // The checked reader: layout, filters and chunk guards before any value is read.
+    let f = crate::io::dsec::DsecEventFile::open(p).map_err(|e| e.to_string())?;
+    let last = f.last_t().map_or(0, |t| t.0 - f.t_offset());
+    Ok((f.len(), last))
 }
 
 fn rectify_header(p: &Path) -> Result<(), String> {

@@ -173,6 +173,7 @@ impl IntColumn {
         let ty = int_type(path, object, &ds)?;
         check_filters(path, object, &ds)?;
         let filters = ds.filters();
+        check_contiguous(path, object, &ds)?;
         let guard = match (ds.chunk().is_some(), filters.as_slice()) {
             (true, []) => Some(false),
             (true, [f]) if f.id() == 32001 => Some(true),
@@ -268,6 +269,63 @@ impl IntColumn {
                 )
             })
     }
+}
+
+/// A contiguous or compact dataset must store exactly its shape times its element size,
+/// a contiguous one inside the file: libhdf5 1.10 trusts the layout message and copies
+/// past its buffers on a corrupt one (fuzz finding 8: a compact `u16` dataset whose data
+/// buffer is smaller than its shape). A contiguous dataset never written (no address)
+/// reads as fill values and passes. Chunked datasets are checked chunk by chunk on read.
+pub(crate) fn check_contiguous(
+    path: &Path,
+    object: &str,
+    ds: &hdf5::Dataset,
+) -> Result<(), IoError> {
+    use hdf5::dataset::Layout;
+    let layout = ds.layout();
+    let offset = match layout {
+        Layout::Contiguous => match ds.offset() {
+            Some(o) => Some(o),
+            None => return Ok(()),
+        },
+        Layout::Compact => None,
+        _ => return Ok(()),
+    };
+    let elem = ds
+        .dtype()
+        .map(|d| d.size() as u64)
+        .map_err(|e| h5err(path, object, format!("has an unreadable datatype: {e}")))?;
+    let bytes = (ds.size() as u64).saturating_mul(elem);
+    let stored = ds.storage_size();
+    let kind = if offset.is_some() {
+        "contiguous"
+    } else {
+        "compact"
+    };
+    if stored != bytes {
+        return Err(h5err(
+            path,
+            object,
+            format!(
+                "is {kind} with {stored} bytes stored where its shape and type need {bytes} \
+                 (the file is corrupt)"
+            ),
+        ));
+    }
+    if let Some(offset) = offset {
+        let file_len = std::fs::metadata(path).map(|m| m.len()).unwrap_or(u64::MAX);
+        if offset.checked_add(stored).is_none_or(|end| end > file_len) {
+            return Err(h5err(
+                path,
+                object,
+                format!(
+                    "is contiguous at bytes [{offset}, {offset} + {stored}) beyond the end of \
+                     the {file_len}-byte file (the file is truncated or corrupt)"
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Whether a (possibly nested) link exists, without HDF5 errors for missing parents.

@@ -574,6 +574,7 @@ fn read_t_offset(path: &Path, file: &hdf5::File) -> Result<i64, IoError> {
         ));
     }
     h5util::int_type(path, "t_offset", &ds)?;
+    h5util::check_contiguous(path, "t_offset", &ds)?;
     let v: i64 = if shape.is_empty() {
         ds.read_scalar::<i64>()
     } else {

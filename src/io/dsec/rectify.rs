@@ -89,6 +89,7 @@ pub fn read_rectify_map(path: impl AsRef<Path>) -> Result<RectifyMap, IoError> {
         ));
     }
     h5util::check_filters(path, obj, &ds)?;
+    h5util::check_contiguous(path, obj, &ds)?;
     let flat = ds.read_raw::<f32>().map_err(|e| {
         h5err(
             path,
