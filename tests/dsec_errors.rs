@@ -35,6 +35,11 @@ struct Craft {
     t_offset_shape: Vec<usize>,
     ms_to_idx: Option<Vec<u64>>,
     skip: &'static str,
+    /// y and p chunked with Blosc too (x and t always are), so that the direct chunk
+    /// reads apply.
+    all_chunked: bool,
+    /// Polarity values (default: alternating 0/1).
+    p: Option<Vec<u8>>,
 }
 
 impl Default for Craft {
@@ -48,6 +53,8 @@ impl Default for Craft {
             t_offset_shape: vec![],
             ms_to_idx: None,
             skip: "",
+            all_chunked: false,
+            p: None,
         }
     }
 }
@@ -73,7 +80,12 @@ fn craft(dir: &Path, name: &str, c: Craft) -> PathBuf {
         }
     }
     let y: Vec<u16> = (0..n).map(|i| (i % 480) as u16).collect();
-    g.new_dataset_builder().with_data(&y).create("y").unwrap();
+    if c.all_chunked {
+        let b = g.new_dataset_builder().chunk(1024).blosc_zstd(5, true);
+        b.with_data(&y).create("y").unwrap();
+    } else {
+        g.new_dataset_builder().with_data(&y).create("y").unwrap();
+    }
     let t: Vec<u32> = c.t.iter().map(|&v| v as u32).collect();
     g.new_dataset_builder()
         .chunk(1024)
@@ -82,8 +94,15 @@ fn craft(dir: &Path, name: &str, c: Craft) -> PathBuf {
         .create("t")
         .unwrap();
     if c.skip != "p" {
-        let p: Vec<u8> = (0..c.n_p).map(|i| (i % 2) as u8).collect();
-        g.new_dataset_builder().with_data(&p).create("p").unwrap();
+        let p: Vec<u8> =
+            c.p.clone()
+                .unwrap_or_else(|| (0..c.n_p).map(|i| (i % 2) as u8).collect());
+        if c.all_chunked {
+            let b = g.new_dataset_builder().chunk(1024).blosc_zstd(5, true);
+            b.with_data(&p).create("p").unwrap();
+        } else {
+            g.new_dataset_builder().with_data(&p).create("p").unwrap();
+        }
     }
     if c.skip != "ms_to_idx" {
         let ms = c.ms_to_idx.unwrap_or_else(|| {
@@ -460,4 +479,105 @@ fn compact_dataset_smaller_than_its_shape_is_refused() {
         e.contains("`events/y`") && e.contains("compact with 2 bytes stored") && e.contains("6000"),
         "{e}"
     );
+}
+
+/// The direct chunk reads (conversion and checks in the per-chunk tasks) report the same
+/// errors as the HDF5 reads: out-of-order times inside a chunk, across a chunk boundary and
+/// just outside a window, an `ms_to_idx` that disagrees, a polarity of 2.
+#[test]
+fn direct_reads_report_the_same_errors_as_hdf5_reads() {
+    let dir = tempfile::tempdir().unwrap();
+    let base: Vec<i64> = (0..5000).map(|i| i * 3).collect();
+    let swapped = |a: usize| {
+        let mut t = base.clone();
+        t.swap(a, a + 1);
+        t
+    };
+    let good_ms: Vec<u64> = (0..=base[4999] / 1000)
+        .map(|m| base.partition_point(|&v| v < m * 1000) as u64)
+        .collect();
+    let mut ms = good_ms.clone();
+    ms[5] += 40;
+    // The event just after the window [4, 6) ms (index 2000) goes back in time.
+    let mut after = base.clone();
+    after[2000] = 5990;
+    let mut pol: Vec<u8> = (0..5000).map(|i| (i % 2) as u8).collect();
+    pol[3001] = 2;
+    // (name, times, ms_to_idx, polarity, window [t0, t1) relative ms, expected text)
+    type Case = (
+        &'static str,
+        Vec<i64>,
+        Option<Vec<u64>>,
+        Option<Vec<u8>>,
+        i64,
+        i64,
+        &'static str,
+    );
+    let cases: Vec<Case> = vec![
+        (
+            "inside",
+            swapped(2000),
+            None,
+            None,
+            5,
+            7,
+            "not sorted: event 2001",
+        ),
+        (
+            "boundary",
+            swapped(1023),
+            None,
+            None,
+            3,
+            4,
+            "not sorted: event 1024",
+        ),
+        (
+            "neighbour",
+            after,
+            Some(good_ms),
+            None,
+            4,
+            6,
+            "not sorted: event 2000",
+        ),
+        ("ms", base.clone(), Some(ms), None, 5, 6, "`ms_to_idx`"),
+        (
+            "pol",
+            base.clone(),
+            None,
+            Some(pol),
+            8,
+            10,
+            "value 2 at index 3001",
+        ),
+    ];
+    for (name, t, ms, p, w0, w1, want) in cases {
+        let path = craft(
+            dir.path(),
+            &format!("{name}.h5"),
+            Craft {
+                t,
+                ms_to_idx: ms,
+                p,
+                all_chunked: true,
+                ..Default::default()
+            },
+        );
+        let fast = DsecEventFile::open(&path).unwrap();
+        assert!(fast.uses_fast_path(), "{name}");
+        let mut slow = DsecEventFile::open(&path).unwrap();
+        slow.disable_direct_reads();
+        let (a, b) = (Micros(1_000_000 + w0 * 1000), Micros(1_000_000 + w1 * 1000));
+        let ef = fast.read_window(a, b).expect_err(name).to_string();
+        let es = slow.read_window(a, b).expect_err(name).to_string();
+        assert!(ef.contains(want), "{name}: {ef}");
+        assert_eq!(ef, es, "{name}");
+        if name != "ms" {
+            let ef = fast.read_range(0, 5000).unwrap_err().to_string();
+            let es = slow.read_range(0, 5000).unwrap_err().to_string();
+            assert!(ef.contains(want), "{name}: {ef}");
+            assert_eq!(ef, es, "{name}");
+        }
+    }
 }

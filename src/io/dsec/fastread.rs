@@ -9,9 +9,8 @@ use super::h5util::{h5err, IntType};
 use crate::io::IoError;
 use rayon::prelude::*;
 use std::ops::Range;
-use std::os::unix::fs::FileExt;
 use std::path::Path;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 
 const BLOSC_ID: i32 = 32001;
 
@@ -25,16 +24,35 @@ type Decoded = (u64, Arc<Vec<u8>>);
 #[derive(Debug)]
 pub(crate) struct FastColumn {
     ds: hdf5::Dataset,
-    file: Arc<std::fs::File>,
+    /// The whole file, mapped read-only at open (see [`map_file`]).
+    file: Arc<memmap2::Mmap>,
     base: u64,
     /// Elements per chunk.
     chunk: u64,
     typesize: usize,
+    /// Stored integer type.
+    ty: IntType,
     len: u64,
     blosc: bool,
     object: String,
     /// Last decoded chunks (the boundaries of the previous read).
     cache: Mutex<Vec<Decoded>>,
+    /// Chunk locations found so far (index → file offset, stored size, filter mask), so
+    /// that a chunk is looked up in HDF5's chunk index once (each look-up takes the
+    /// library's global lock). Empty for datasets with more than `MAX_MEMO_CHUNKS` chunks.
+    locs: Box<[OnceLock<Option<Loc>>]>,
+}
+
+/// File offset, stored size and filter mask of a chunk.
+type Loc = (u64, u64, u32);
+
+/// Most chunks whose locations are remembered (32 bytes each per dataset).
+const MAX_MEMO_CHUNKS: u64 = 1 << 22;
+
+fn memo_for(len: u64, chunk: u64) -> Box<[OnceLock<Option<Loc>>]> {
+    let n = len.div_ceil(chunk.max(1));
+    let n = if n <= MAX_MEMO_CHUNKS { n as usize } else { 0 };
+    (0..n).map(|_| OnceLock::new()).collect()
 }
 
 impl FastColumn {
@@ -42,9 +60,10 @@ impl FastColumn {
     /// at all.
     pub(crate) fn try_new(
         ds: &hdf5::Dataset,
-        file: &Arc<std::fs::File>,
+        file: &Arc<memmap2::Mmap>,
         base: u64,
         object: &str,
+        ty: IntType,
     ) -> Option<Self> {
         let chunk = ds.chunk()?;
         let shape = ds.shape();
@@ -75,10 +94,12 @@ impl FastColumn {
             base,
             chunk: chunk[0] as u64,
             typesize: dt.size(),
+            ty,
             len: shape[0] as u64,
             blosc,
             object: object.to_string(),
             cache: Mutex::new(Vec::new()),
+            locs: memo_for(shape[0] as u64, chunk[0] as u64),
         })
     }
 
@@ -87,7 +108,19 @@ impl FastColumn {
     }
 
     /// File offset, stored size and filter mask of chunk `c` (`None`: never written).
-    fn locate(&self, path: &Path, c: u64) -> Result<Option<(u64, u64, u32)>, IoError> {
+    fn locate(&self, path: &Path, c: u64) -> Result<Option<Loc>, IoError> {
+        if let Some(Some(l)) = self.locs.get(c as usize).map(OnceLock::get) {
+            return Ok(*l);
+        }
+        let l = self.locate_in_index(path, c)?;
+        if let Some(m) = self.locs.get(c as usize) {
+            let _ = m.set(l);
+        }
+        Ok(l)
+    }
+
+    /// [`Self::locate`] through HDF5's chunk index.
+    fn locate_in_index(&self, path: &Path, c: u64) -> Result<Option<Loc>, IoError> {
         let offset: [u64; 1] = [c * self.chunk];
         let (mut mask, mut addr, mut size) = (0u32, 0u64, 0u64);
         let id = self.ds.id();
@@ -138,152 +171,47 @@ impl FastColumn {
                 "stored size {size} bytes is implausible (corrupt file)"
             )));
         }
-        RAW.with(|raw| {
-            let mut raw = raw.borrow_mut();
-            raw.resize(size as usize, 0);
-            self.file.read_exact_at(&mut raw, off).map_err(|e| {
-                err(format!(
-                    "reading {size} bytes at offset {off} failed: {e} (truncated file?)"
-                ))
-            })?;
-            if !self.blosc || mask & 1 != 0 {
-                if raw.len() != dest.len() {
-                    return Err(err(format!(
-                        "holds {} bytes, expected {}",
-                        raw.len(),
-                        dest.len()
-                    )));
-                }
-                dest.copy_from_slice(&raw);
-                return Ok(());
+        let raw = self.bytes(off, size).map_err(err)?;
+        if !self.blosc || mask & 1 != 0 {
+            if raw.len() != dest.len() {
+                return Err(err(format!(
+                    "holds {} bytes, expected {}",
+                    raw.len(),
+                    dest.len()
+                )));
             }
-            super::blosc::decode(&raw, dest).map_err(err)
-        })
+            dest.copy_from_slice(raw);
+            return Ok(());
+        }
+        super::blosc::decode(raw, dest).map_err(err)
     }
+
+    /// `size` bytes of the file at `off`, or an error if they lie beyond its end.
+    fn bytes(&self, off: u64, size: u64) -> Result<&[u8], String> {
+        let len = self.file.len() as u64;
+        match off.checked_add(size) {
+            Some(end) if end <= len => Ok(&self.file[off as usize..end as usize]),
+            _ => Err(format!(
+                "{size} bytes at offset {off} lie beyond the end of the {len}-byte file \
+                 (truncated file?)"
+            )),
+        }
+    }
+}
+
+/// Map `path` read-only for direct chunk reads (no copy through `pread`). Every access is
+/// bounds-checked against the length at open; a file truncated by another process while
+/// it is being read would fault, as with any mapped reader.
+pub(crate) fn map_file(path: &Path) -> Result<Arc<memmap2::Mmap>, IoError> {
+    let fh = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
+    // SAFETY: read-only private map; see the function's comment on concurrent truncation.
+    let map = unsafe { memmap2::Mmap::map(&fh) }.map_err(|e| IoError::os(path, e))?;
+    Ok(Arc::new(map))
 }
 
 thread_local! {
-    /// Compressed bytes of the chunk being decoded.
-    static RAW: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
     /// A whole decoded chunk, for chunks only partly inside a read.
     static SCRATCH: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
-}
-
-/// One chunk's share of a read: elements `[lo, hi)` of chunk `c` go to `out`.
-struct Task<'a> {
-    job: usize,
-    c: u64,
-    lo: usize,
-    hi: usize,
-    out: &'a mut [u8],
-    hit: Option<Arc<Vec<u8>>>,
-    loc: Option<(u64, u64, u32)>,
-    /// First or last chunk of its job: keep it decoded for the next read.
-    keep: bool,
-}
-
-impl Task<'_> {
-    fn run(&mut self, path: &Path, col: &FastColumn) -> Result<Option<Decoded>, IoError> {
-        let ts = col.typesize;
-        let (a, b) = (self.lo * ts, self.hi * ts);
-        if let Some(h) = &self.hit {
-            self.out.copy_from_slice(&h[a..b]);
-            return Ok(self.keep.then(|| (self.c, h.clone())));
-        }
-        let whole = self.lo == 0 && self.hi as u64 == col.chunk;
-        if whole && !self.keep {
-            return col
-                .decode_into(path, self.c, self.loc, self.out)
-                .map(|()| None);
-        }
-        if self.keep {
-            // Decode into a buffer of its own and keep that (no copy of the whole chunk).
-            let mut whole = vec![0u8; col.chunk_bytes()];
-            col.decode_into(path, self.c, self.loc, &mut whole)?;
-            self.out.copy_from_slice(&whole[a..b]);
-            return Ok(Some((self.c, Arc::new(whole))));
-        }
-        SCRATCH.with(|s| {
-            let mut s = s.borrow_mut();
-            s.resize(col.chunk_bytes(), 0);
-            col.decode_into(path, self.c, self.loc, &mut s)?;
-            self.out.copy_from_slice(&s[a..b]);
-            Ok(None)
-        })
-    }
-}
-
-/// Read elements `jobs[k].1` of columns `jobs[k].0` into `outs[k]` (little-endian bytes,
-/// exactly `len * typesize` long), decoding all chunks involved in parallel.
-pub(crate) fn read_into(
-    path: &Path,
-    jobs: &[(&FastColumn, Range<u64>)],
-    outs: &mut [&mut [u8]],
-) -> Result<(), IoError> {
-    let mut tasks: Vec<Task> = Vec::new();
-    for (k, ((col, r), out)) in jobs.iter().zip(outs.iter_mut()).enumerate() {
-        if r.end > col.len || r.start > r.end {
-            return Err(h5err(
-                path,
-                &col.object,
-                format!(
-                    "read of [{}, {}) outside its {} elements",
-                    r.start, r.end, col.len
-                ),
-            ));
-        }
-        if out.len() as u64 != (r.end - r.start) * col.typesize as u64 {
-            return Err(h5err(
-                path,
-                &col.object,
-                "internal: output buffer of the wrong size",
-            ));
-        }
-        if r.start == r.end {
-            continue;
-        }
-        let (c0, c1) = (r.start / col.chunk, (r.end - 1) / col.chunk);
-        let mut rest: &mut [u8] = out;
-        for c in c0..=c1 {
-            let base = c * col.chunk;
-            let lo = (r.start.max(base) - base) as usize;
-            let hi = (r.end.min(base + col.chunk) - base) as usize;
-            let (mine, tail) = rest.split_at_mut((hi - lo) * col.typesize);
-            rest = tail;
-            let hit = col.cached(c);
-            let loc = if hit.is_none() {
-                col.locate(path, c)?
-            } else {
-                None
-            };
-            let keep = c == c0 || c == c1;
-            tasks.push(Task {
-                job: k,
-                c,
-                lo,
-                hi,
-                out: mine,
-                hit,
-                loc,
-                keep,
-            });
-        }
-    }
-    let kept: Vec<(usize, Option<Decoded>)> = tasks
-        .par_iter_mut()
-        .map(|t| t.run(path, jobs[t.job].0).map(|d| (t.job, d)))
-        .collect::<Result<_, IoError>>()?;
-    for (k, (col, _)) in jobs.iter().enumerate() {
-        if let Ok(mut cache) = col.cache.lock() {
-            cache.clear();
-            cache.extend(
-                kept.iter()
-                    .filter(|(j, _)| *j == k)
-                    .filter_map(|(_, d)| d.clone()),
-            );
-        }
-    }
-    Ok(())
 }
 
 /// Values of little-endian `bytes` stored as `ty`, converted by `conv` (which rejects
@@ -404,123 +332,6 @@ pub(crate) fn to_time(
     )
 }
 
-/// Output storage of one column of a read: native vectors for DSEC's own dtypes (filled
-/// in place, no conversion pass), little-endian bytes for the rest.
-pub(crate) enum Buf {
-    U8(Vec<u8>),
-    U16(Vec<u16>),
-    U32(Vec<u32>),
-    Raw(Vec<u8>, IntType),
-}
-
-fn size_of_type(ty: IntType) -> usize {
-    match ty {
-        IntType::U8 | IntType::I8 => 1,
-        IntType::U16 | IntType::I16 => 2,
-        IntType::U32 | IntType::I32 => 4,
-        IntType::U64 | IntType::I64 => 8,
-    }
-}
-
-impl Buf {
-    pub(crate) fn new(ty: IntType, n: usize) -> Self {
-        match ty {
-            IntType::U8 => Buf::U8(vec![0; n]),
-            IntType::U16 => Buf::U16(vec![0; n]),
-            IntType::U32 => Buf::U32(vec![0; n]),
-            other => Buf::Raw(vec![0; n * size_of_type(other)], other),
-        }
-    }
-
-    pub(crate) fn bytes_mut(&mut self) -> &mut [u8] {
-        // SAFETY: u16/u32 have no invalid bit patterns and no padding; the byte view covers
-        // exactly the vector's initialised elements and borrows it mutably.
-        unsafe {
-            match self {
-                Buf::U8(v) | Buf::Raw(v, _) => v.as_mut_slice(),
-                Buf::U16(v) => std::slice::from_raw_parts_mut(v.as_mut_ptr().cast(), v.len() * 2),
-                Buf::U32(v) => std::slice::from_raw_parts_mut(v.as_mut_ptr().cast(), v.len() * 4),
-            }
-        }
-    }
-
-    fn bytes(&self) -> &[u8] {
-        // SAFETY: as in `bytes_mut`, read-only.
-        unsafe {
-            match self {
-                Buf::U8(v) | Buf::Raw(v, _) => v.as_slice(),
-                Buf::U16(v) => std::slice::from_raw_parts(v.as_ptr().cast(), v.len() * 2),
-                Buf::U32(v) => std::slice::from_raw_parts(v.as_ptr().cast(), v.len() * 4),
-            }
-        }
-    }
-
-    fn ty(&self) -> IntType {
-        match self {
-            Buf::U8(_) => IntType::U8,
-            Buf::U16(_) => IntType::U16,
-            Buf::U32(_) => IntType::U32,
-            Buf::Raw(_, t) => *t,
-        }
-    }
-
-    fn cut(&self, r: Range<usize>) -> &[u8] {
-        let ts = size_of_type(self.ty());
-        &self.bytes()[r.start * ts..r.end * ts]
-    }
-
-    /// Elements `r` as `u16` (x, y); `start` is the file index of element 0.
-    pub(crate) fn into_u16(
-        self,
-        p: &Path,
-        o: &str,
-        r: Range<usize>,
-        start: u64,
-    ) -> Result<Vec<u16>, IoError> {
-        match self {
-            Buf::U16(mut v) => {
-                v.truncate(r.end);
-                v.drain(..r.start);
-                Ok(v)
-            }
-            b => to_u16(p, o, b.cut(r.clone()), b.ty(), start + r.start as u64),
-        }
-    }
-
-    /// Elements `r` as polarities.
-    pub(crate) fn into_polarity(
-        self,
-        p: &Path,
-        o: &str,
-        r: Range<usize>,
-        start: u64,
-    ) -> Result<Vec<u8>, IoError> {
-        match self {
-            Buf::U8(mut v) => {
-                v.truncate(r.end);
-                v.drain(..r.start);
-                super::h5util::check_polarity(p, o, &v, start + r.start as u64)?;
-                Ok(v)
-            }
-            b => to_polarity(p, o, b.cut(r.clone()), b.ty(), start + r.start as u64),
-        }
-    }
-
-    /// All elements as times plus `offset`.
-    pub(crate) fn into_time(
-        self,
-        p: &Path,
-        o: &str,
-        start: u64,
-        offset: i64,
-    ) -> Result<Vec<i64>, IoError> {
-        match self {
-            Buf::U32(v) => Ok(v.into_iter().map(|t| t as i64 + offset).collect()),
-            b => to_time(p, o, b.bytes(), b.ty(), start, offset),
-        }
-    }
-}
-
 /// Check the chunks holding elements `r` of a chunked 1-D dataset before HDF5 reads them:
 /// unfiltered (`blosc` false), each stored chunk must be exactly one chunk of bytes; filtered
 /// by Blosc alone, its header must announce one chunk of bytes, its stored size, and a block
@@ -533,6 +344,7 @@ pub(crate) fn check_chunks(
     object: &str,
     r: Range<u64>,
     blosc: bool,
+    ty: IntType,
 ) -> Result<(), IoError> {
     let Some(chunk) = ds.chunk().and_then(|c| c.first().copied()) else {
         return Ok(());
@@ -542,17 +354,18 @@ pub(crate) fn check_chunks(
     }
     let typesize = ds.dtype().map(|d| d.size()).unwrap_or(0) as u64;
     let base = ds.file().map(|f| f.userblock()).unwrap_or(0);
-    let fh = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
     let col = FastColumn {
         ds: ds.clone(),
-        file: Arc::new(fh),
+        file: map_file(path)?,
         base,
         chunk: chunk as u64,
         typesize: typesize as usize,
+        ty,
         len: r.end,
         blosc,
         object: object.to_string(),
         cache: Mutex::new(Vec::new()),
+        locs: Box::new([]),
     };
     let expect = chunk as u64 * typesize;
     for c in r.start / col.chunk..=(r.end - 1) / col.chunk {
@@ -569,15 +382,14 @@ pub(crate) fn check_chunks(
             }
             continue;
         }
-        let mut head = [0u8; 16];
         if size < 16 {
             return Err(bad(format!(
                 "{size} stored bytes cannot hold a Blosc header"
             )));
         }
-        col.file
-            .read_exact_at(&mut head, off)
-            .map_err(|e| bad(format!("reading its header at offset {off} failed: {e}")))?;
+        let head = col
+            .bytes(off, 16)
+            .map_err(|m| bad(format!("its header: {m}")))?;
         let rd = |i: usize| u32::from_le_bytes([head[i], head[i + 1], head[i + 2], head[i + 3]]);
         let (nbytes, blocksize, cbytes) = (rd(4) as u64, rd(8) as u64, rd(12) as u64);
         if nbytes != expect || cbytes != size || blocksize == 0 || blocksize > nbytes {
@@ -588,4 +400,370 @@ pub(crate) fn check_chunks(
         }
     }
     Ok(())
+}
+
+/// Where one column of a converted read goes. The slices are the spare capacity of the
+/// caller's vectors (see [`uninit_slice`]); the tasks of [`read_converted`] fill every
+/// element exactly once, converting and checking on the thread that decoded the chunk.
+pub(crate) enum Dest<'a> {
+    /// Times: the stored value plus the offset (checked), sorted.
+    Time(&'a mut [i64], i64),
+    /// Coordinates: `u16` (checked); the largest value is reported.
+    Coord(&'a mut [u16]),
+    /// Polarities: 0/1 (stored -1 read as 0; anything else an error).
+    Pol(&'a mut [u8]),
+}
+
+impl Dest<'_> {
+    fn len(&self) -> usize {
+        match self {
+            Dest::Time(s, _) => s.len(),
+            Dest::Coord(s) => s.len(),
+            Dest::Pol(s) => s.len(),
+        }
+    }
+
+    fn split_at(self, k: usize) -> (Self, Self) {
+        match self {
+            Dest::Time(s, o) => {
+                let (a, b) = s.split_at_mut(k);
+                (Dest::Time(a, o), Dest::Time(b, o))
+            }
+            Dest::Coord(s) => {
+                let (a, b) = s.split_at_mut(k);
+                (Dest::Coord(a), Dest::Coord(b))
+            }
+            Dest::Pol(s) => {
+                let (a, b) = s.split_at_mut(k);
+                (Dest::Pol(a), Dest::Pol(b))
+            }
+        }
+    }
+
+    /// The destination stores the column's own type byte for byte (decode straight in).
+    fn native_bytes(&mut self, ty: IntType) -> Option<&mut [u8]> {
+        // SAFETY: u16/u8 have no invalid bit patterns and no padding; the view covers
+        // exactly the slice and borrows it mutably.
+        match (self, ty) {
+            (Dest::Coord(s), IntType::U16) => {
+                Some(unsafe { std::slice::from_raw_parts_mut(s.as_mut_ptr().cast(), s.len() * 2) })
+            }
+            (Dest::Pol(s), IntType::U8) => Some(s),
+            _ => None,
+        }
+    }
+}
+
+/// `n` elements of `v`'s spare capacity as a slice to be written (`v` must be empty).
+///
+/// # Safety
+/// The caller must write every element before reading any and before `set_len(n)`, and
+/// must leave `v`'s length at 0 if it does not (e.g. on an error). `T` must be a plain
+/// integer type (every bit pattern valid, no drop).
+pub(crate) unsafe fn uninit_slice<T: Copy>(v: &mut Vec<T>, n: usize) -> &mut [T] {
+    debug_assert!(v.is_empty());
+    v.reserve_exact(n);
+    // SAFETY: capacity >= n; see the function's contract for initialisation.
+    unsafe { std::slice::from_raw_parts_mut(v.as_mut_ptr(), n) }
+}
+
+/// One column of a converted read: elements `range` of `col` into `dest`.
+pub(crate) struct Job<'a> {
+    pub col: &'a FastColumn,
+    pub range: Range<u64>,
+    pub dest: Dest<'a>,
+    /// Also return the stored values of elements `range.start - 1` and `range.end` (those
+    /// that exist): the neighbours a windowed read checks `ms_to_idx` against.
+    pub peek: bool,
+}
+
+/// What a converted read reports per job, besides the filled destination.
+#[derive(Debug, Default, Clone, Copy)]
+pub(crate) struct JobReport {
+    /// Stored values of the elements just before and just after the range (if peeked).
+    pub before: Option<i128>,
+    pub after: Option<i128>,
+    /// Largest coordinate (coordinate jobs with elements).
+    pub max: Option<u16>,
+}
+
+/// One chunk's share of a converted read: chunk-local elements `[lo, hi)` are decoded;
+/// `[out_lo, out_hi)` of those go to `dest`, the others (at most one on each side) are
+/// peeked.
+struct CTask<'a> {
+    job: usize,
+    c: u64,
+    lo: usize,
+    hi: usize,
+    out_lo: usize,
+    out_hi: usize,
+    dest: Dest<'a>,
+    hit: Option<Arc<Vec<u8>>>,
+    keep: bool,
+}
+
+#[derive(Default)]
+struct CTaskOut {
+    kept: Option<Decoded>,
+    before: Option<i128>,
+    after: Option<i128>,
+    max: Option<u16>,
+    /// First and last time written (to check order across tasks).
+    ends: Option<(i64, i64)>,
+}
+
+fn size_of_type(ty: IntType) -> usize {
+    match ty {
+        IntType::U8 | IntType::I8 => 1,
+        IntType::U16 | IntType::I16 => 2,
+        IntType::U32 | IntType::I32 => 4,
+        IntType::U64 | IntType::I64 => 8,
+    }
+}
+
+/// Stored value of element `i` of little-endian `bytes` of type `ty`.
+fn value_at(bytes: &[u8], ty: IntType, i: usize) -> i128 {
+    let w = size_of_type(ty);
+    let b = &bytes[i * w..(i + 1) * w];
+    let mut a = [0u8; 8];
+    a[..w].copy_from_slice(b);
+    let u = u64::from_le_bytes(a);
+    match ty {
+        IntType::U8 | IntType::U16 | IntType::U32 | IntType::U64 => u as i128,
+        IntType::I8 => u as u8 as i8 as i128,
+        IntType::I16 => u as u16 as i16 as i128,
+        IntType::I32 => u as u32 as i32 as i128,
+        IntType::I64 => u as i64 as i128,
+    }
+}
+
+impl CTask<'_> {
+    fn run(&mut self, path: &Path, col: &FastColumn, start: u64) -> Result<CTaskOut, IoError> {
+        let mut out = CTaskOut::default();
+        let whole = self.lo == 0 && self.hi as u64 == col.chunk;
+        let all_out = self.out_lo == self.lo && self.out_hi == self.hi;
+        if self.hit.is_none() && whole && all_out && !self.keep {
+            let loc = col.locate(path, self.c)?;
+            let ty = col.ty;
+            if let Some(bytes) = self.dest.native_bytes(ty) {
+                col.decode_into(path, self.c, loc, bytes)?;
+                self.finish_native(path, col, start, &mut out)?;
+                return Ok(out);
+            }
+            return SCRATCH.with(|s| {
+                let mut s = s.borrow_mut();
+                s.resize(col.chunk_bytes(), 0);
+                col.decode_into(path, self.c, loc, &mut s)?;
+                self.convert(path, col, &s, start, &mut out)?;
+                Ok(out)
+            });
+        }
+        if let Some(h) = self.hit.clone() {
+            self.convert(path, col, &h, start, &mut out)?;
+            out.kept = self.keep.then_some((self.c, h));
+            return Ok(out);
+        }
+        let loc = col.locate(path, self.c)?;
+        if self.keep {
+            let mut w = vec![0u8; col.chunk_bytes()];
+            col.decode_into(path, self.c, loc, &mut w)?;
+            self.convert(path, col, &w, start, &mut out)?;
+            out.kept = Some((self.c, Arc::new(w)));
+            return Ok(out);
+        }
+        SCRATCH.with(|s| {
+            let mut s = s.borrow_mut();
+            s.resize(col.chunk_bytes(), 0);
+            col.decode_into(path, self.c, loc, &mut s)?;
+            self.convert(path, col, &s, start, &mut out)?;
+            Ok(out)
+        })
+    }
+
+    /// Checks after decoding straight into the destination.
+    fn finish_native(
+        &mut self,
+        path: &Path,
+        col: &FastColumn,
+        start: u64,
+        out: &mut CTaskOut,
+    ) -> Result<(), IoError> {
+        match &self.dest {
+            Dest::Coord(s) => out.max = s.iter().copied().max(),
+            Dest::Pol(s) => {
+                if s.iter().fold(false, |bad, &p| bad | (p > 1)) {
+                    super::h5util::check_polarity(path, &col.object, s, start)?;
+                }
+            }
+            Dest::Time(..) => unreachable!("times are never stored as i64 natively here"),
+        }
+        Ok(())
+    }
+
+    /// Peek and convert from the whole decoded chunk `chunk`; `start` is the file index of
+    /// the first element written.
+    fn convert(
+        &mut self,
+        path: &Path,
+        col: &FastColumn,
+        chunk: &[u8],
+        start: u64,
+        out: &mut CTaskOut,
+    ) -> Result<(), IoError> {
+        let ty = col.ty;
+        if self.lo < self.out_lo {
+            out.before = Some(value_at(chunk, ty, self.lo));
+        }
+        if self.out_hi < self.hi {
+            out.after = Some(value_at(chunk, ty, self.hi - 1));
+        }
+        let ts = col.typesize;
+        let src = &chunk[self.out_lo * ts..self.out_hi * ts];
+        let o = &col.object;
+        match &mut self.dest {
+            Dest::Time(d, offset) => {
+                let offset = *offset;
+                if ty == IntType::U32 {
+                    // |offset| < 2^62 (checked at open): no overflow.
+                    for (v, b) in d.iter_mut().zip(src.chunks_exact(4)) {
+                        *v = u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as i64 + offset;
+                    }
+                } else {
+                    let v = to_time(path, o, src, ty, start, offset)?;
+                    d.copy_from_slice(&v);
+                }
+                if d.windows(2).fold(false, |bad, w| bad | (w[1] < w[0])) {
+                    let rel: Vec<i64> = d.iter().map(|&v| v - offset).collect();
+                    super::h5util::check_sorted(path, &rel, start)?;
+                }
+                out.ends = d.first().map(|&f| (f, d[d.len() - 1]));
+            }
+            Dest::Coord(d) => {
+                if ty == IntType::U16 {
+                    for (v, b) in d.iter_mut().zip(src.chunks_exact(2)) {
+                        *v = u16::from_le_bytes([b[0], b[1]]);
+                    }
+                } else {
+                    d.copy_from_slice(&to_u16(path, o, src, ty, start)?);
+                }
+                out.max = d.iter().copied().max();
+            }
+            Dest::Pol(d) => {
+                if ty == IntType::U8 {
+                    d.copy_from_slice(src);
+                    if d.iter().fold(false, |bad, &p| bad | (p > 1)) {
+                        super::h5util::check_polarity(path, o, d, start)?;
+                    }
+                } else {
+                    d.copy_from_slice(&to_polarity(path, o, src, ty, start)?);
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Read and convert each job's elements into its destination, decoding, converting and
+/// checking all chunks involved in parallel (one task per chunk and column). Times are
+/// checked sorted across the whole range, polarities and coordinates per value. Returns
+/// one report per job. On an error the destinations are partly written.
+pub(crate) fn read_converted(path: &Path, jobs: Vec<Job<'_>>) -> Result<Vec<JobReport>, IoError> {
+    let mut tasks: Vec<(CTask, u64)> = Vec::new();
+    let cols: Vec<&FastColumn> = jobs.iter().map(|j| j.col).collect();
+    for (k, job) in jobs.into_iter().enumerate() {
+        let (col, r) = (job.col, job.range.clone());
+        if r.end > col.len || r.start > r.end || job.dest.len() as u64 != r.end - r.start {
+            return Err(h5err(
+                path,
+                &col.object,
+                format!(
+                    "read of [{}, {}) outside its {} elements",
+                    r.start, r.end, col.len
+                ),
+            ));
+        }
+        // Decode range: one element more on each side when peeking (if it exists).
+        let d0 = if job.peek {
+            r.start.saturating_sub(1)
+        } else {
+            r.start
+        };
+        let d1 = if job.peek {
+            (r.end + 1).min(col.len)
+        } else {
+            r.end
+        };
+        if d0 == d1 {
+            continue;
+        }
+        let (c0, c1) = (d0 / col.chunk, (d1 - 1) / col.chunk);
+        let mut rest = job.dest;
+        for c in c0..=c1 {
+            let base = c * col.chunk;
+            let lo = (d0.max(base) - base) as usize;
+            let hi = (d1.min(base + col.chunk) - base) as usize;
+            let out_lo = (r.start.clamp(base + lo as u64, base + hi as u64) - base) as usize;
+            let out_hi = (r.end.clamp(base + lo as u64, base + hi as u64) - base) as usize;
+            let (mine, tail) = rest.split_at(out_hi - out_lo);
+            rest = tail;
+            let hit = col.cached(c);
+            tasks.push((
+                CTask {
+                    job: k,
+                    c,
+                    lo,
+                    hi,
+                    out_lo,
+                    out_hi,
+                    dest: mine,
+                    hit,
+                    keep: c == c0 || c == c1,
+                },
+                base + out_lo as u64,
+            ));
+        }
+    }
+    let run = |(t, start): &mut (CTask, u64)| t.run(path, cols[t.job], *start);
+    let outs: Vec<CTaskOut> = if tasks.len() <= 1 {
+        // One chunk (e.g. the first millisecond of a window): no hand-off to the pool.
+        tasks.iter_mut().map(run).collect::<Result<_, IoError>>()?
+    } else {
+        tasks
+            .par_iter_mut()
+            .map(run)
+            .collect::<Result<_, IoError>>()?
+    };
+    let mut reports = vec![JobReport::default(); cols.len()];
+    let mut last_end: Vec<Option<(i64, u64)>> = vec![None; cols.len()];
+    for ((t, start), o) in tasks.iter().zip(&outs) {
+        let rep = &mut reports[t.job];
+        rep.before = rep.before.or(o.before);
+        rep.after = o.after.or(rep.after);
+        rep.max = match (rep.max, o.max) {
+            (Some(a), Some(b)) => Some(a.max(b)),
+            (a, b) => a.or(b),
+        };
+        if let (Some((first, last)), Dest::Time(_, offset)) = (o.ends, &t.dest) {
+            if let Some((prev, at)) = last_end[t.job] {
+                if first < prev {
+                    let rel = [prev - offset, first - offset];
+                    super::h5util::check_sorted(path, &rel, at)?;
+                }
+            }
+            last_end[t.job] = Some((last, start + (t.out_hi - t.out_lo) as u64 - 1));
+        }
+    }
+    for (k, col) in cols.iter().enumerate() {
+        if let Ok(mut cache) = col.cache.lock() {
+            cache.clear();
+            cache.extend(
+                tasks
+                    .iter()
+                    .zip(&outs)
+                    .filter(|((t, _), _)| t.job == k)
+                    .filter_map(|(_, o)| o.kept.clone()),
+            );
+        }
+    }
+    Ok(reports)
 }

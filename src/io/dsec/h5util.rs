@@ -251,7 +251,7 @@ impl IntColumn {
             return Ok(Vec::new());
         }
         if let Some(blosc) = self.guard {
-            super::fastread::check_chunks(path, &self.ds, &self.object, r.clone(), blosc)?;
+            super::fastread::check_chunks(path, &self.ds, &self.object, r.clone(), blosc, self.ty)?;
         }
         let sel = r.start as usize..r.end as usize;
         self.ds
@@ -579,4 +579,24 @@ impl TempOutput {
             .persist(&path)
             .map_err(|e| IoError::os(&path, e.error))
     }
+}
+
+/// An error naming the first pair of events of `t` (relative µs; `base`: index of `t[0]`)
+/// that is out of order.
+pub(crate) fn check_sorted(path: &Path, t: &[i64], base: u64) -> Result<(), IoError> {
+    if let Some(i) = t.windows(2).position(|w| w[1] < w[0]) {
+        return Err(h5err(
+            path,
+            "events/t",
+            format!(
+                "not sorted: event {} ({} µs) is before event {} ({} µs); DSEC files must be \
+                 time-sorted",
+                base + i as u64 + 1,
+                t[i + 1],
+                base + i as u64,
+                t[i]
+            ),
+        ));
+    }
+    Ok(())
 }

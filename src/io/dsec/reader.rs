@@ -1,13 +1,12 @@
 //! Reading DSEC `events.h5`: metadata at open, windowed hyperslab reads through
 //! `ms_to_idx`, and a streaming [`EventSource`].
 
-use super::fastread::{self, Buf, FastColumn};
-use super::h5util::{self, h5err, IntColumn, IntType};
+use super::fastread::{self, FastColumn};
+use super::h5util::{self, check_sorted, h5err, IntColumn, IntType};
 use crate::events::{Events, Micros, SensorSize};
 use crate::io::{EventSource, IoError};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
 /// DSEC's event camera (Prophesee Gen3.1): the size used when the file declares none.
 pub const DSEC_SENSOR: SensorSize = SensorSize::new(640, 480);
@@ -168,41 +167,95 @@ impl DsecEventFile {
 
     /// Events with index in `[a, b)`, times absolute.
     pub fn read_range(&self, a: u64, b: u64) -> Result<Events, IoError> {
-        let ev = match &self.fast {
-            Some(f) => {
-                let n = (b - a) as usize;
-                let mut bufs =
-                    [self.x.ty, self.y.ty, self.t.ty, self.p.ty].map(|ty| Buf::new(ty, n));
-                {
-                    let [bx, by, bt, bp] = &mut bufs;
-                    let mut outs = [
-                        bx.bytes_mut(),
-                        by.bytes_mut(),
-                        bt.bytes_mut(),
-                        bp.bytes_mut(),
-                    ];
-                    let jobs = [(&f[0], a..b), (&f[1], a..b), (&f[2], a..b), (&f[3], a..b)];
-                    fastread::read_into(&self.path, &jobs, &mut outs)?;
-                }
-                let [bx, by, bt, bp] = bufs;
-                let path = &self.path;
-                Events {
-                    t: bt.into_time(path, "events/t", a, self.t_offset)?,
-                    x: bx.into_u16(path, "events/x", 0..n, a)?,
-                    y: by.into_u16(path, "events/y", 0..n, a)?,
-                    p: bp.into_polarity(path, "events/p", 0..n, a)?,
-                }
+        self.read_range_max(a, b).map(|(ev, _)| ev)
+    }
+
+    /// [`Self::read_range`] plus the largest x and y read.
+    fn read_range_max(&self, a: u64, b: u64) -> Result<(Events, [Option<u16>; 2]), IoError> {
+        if let Some(f) = &self.fast {
+            let (ev, rep) = self.read_fast(f, a..b, false, false)?;
+            return Ok((ev, [rep[1].max, rep[2].max]));
+        }
+        let t = h5util::read_time(&self.path, &self.t, a..b, self.t_offset)?;
+        let x = h5util::read_u16(&self.path, &self.x, a..b)?;
+        let y = h5util::read_u16(&self.path, &self.y, a..b)?;
+        let p = h5util::read_polarity(&self.path, &self.p, a..b)?;
+        if t.windows(2).any(|w| w[1] < w[0]) {
+            // Name the stored (relative) times, as the windowed reads do.
+            let rel: Vec<i64> = t.iter().map(|&v| v - self.t_offset).collect();
+            check_sorted(&self.path, &rel, a)?;
+        }
+        let max = [x.iter().copied().max(), y.iter().copied().max()];
+        Ok((Events { x, y, t, p }, max))
+    }
+
+    /// Events `r` through the direct chunk reads: decoding, conversion and checks run in
+    /// parallel per chunk, straight into the output vectors. With `peek`, the report of
+    /// the time job (index 0) also holds the stored times of events `r.start - 1` and
+    /// `r.end`. Reports: t, x, y, p.
+    fn read_fast(
+        &self,
+        f: &[FastColumn; 4],
+        r: Range<u64>,
+        peek: bool,
+        times_only: bool,
+    ) -> Result<(Events, Vec<fastread::JobReport>), IoError> {
+        use fastread::{uninit_slice, Dest, Job};
+        let n = (r.end.saturating_sub(r.start)) as usize;
+        if times_only {
+            let mut t = Vec::new();
+            // SAFETY: as below.
+            unsafe {
+                let job = Job {
+                    col: &f[2],
+                    range: r,
+                    dest: Dest::Time(uninit_slice(&mut t, n), 0),
+                    peek,
+                };
+                let rep = fastread::read_converted(&self.path, vec![job])?;
+                t.set_len(n);
+                let ev = Events { t, ..Events::new() };
+                return Ok((ev, rep));
             }
-            None => {
-                let t = h5util::read_time(&self.path, &self.t, a..b, self.t_offset)?;
-                let x = h5util::read_u16(&self.path, &self.x, a..b)?;
-                let y = h5util::read_u16(&self.path, &self.y, a..b)?;
-                let p = h5util::read_polarity(&self.path, &self.p, a..b)?;
-                Events { x, y, t, p }
-            }
-        };
-        check_sorted(&self.path, &ev.t, a)?;
-        Ok(ev)
+        }
+        let (mut t, mut x, mut y, mut p) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        // SAFETY: `read_converted` writes every element of each destination or returns an
+        // error; the lengths are set only after it succeeded (else the vectors stay empty).
+        // The element types are plain integers.
+        unsafe {
+            let jobs = vec![
+                Job {
+                    col: &f[2],
+                    range: r.clone(),
+                    dest: Dest::Time(uninit_slice(&mut t, n), self.t_offset),
+                    peek,
+                },
+                Job {
+                    col: &f[0],
+                    range: r.clone(),
+                    dest: Dest::Coord(uninit_slice(&mut x, n)),
+                    peek: false,
+                },
+                Job {
+                    col: &f[1],
+                    range: r.clone(),
+                    dest: Dest::Coord(uninit_slice(&mut y, n)),
+                    peek: false,
+                },
+                Job {
+                    col: &f[3],
+                    range: r.clone(),
+                    dest: Dest::Pol(uninit_slice(&mut p, n)),
+                    peek: false,
+                },
+            ];
+            let rep = fastread::read_converted(&self.path, jobs)?;
+            t.set_len(n);
+            x.set_len(n);
+            y.set_len(n);
+            p.set_len(n);
+            Ok((Events { x, y, t, p }, rep))
+        }
     }
 
     /// Whether the file has `events/label` (snowkey's labelled DSEC output).
@@ -232,11 +285,7 @@ impl DsecEventFile {
     /// Relative times of events `r` (no offset added).
     fn read_t_rel(&self, r: Range<u64>) -> Result<Vec<i64>, IoError> {
         match &self.fast {
-            Some(f) => {
-                let mut buf = Buf::new(self.t.ty, (r.end - r.start) as usize);
-                fastread::read_into(&self.path, &[(&f[2], r.clone())], &mut [buf.bytes_mut()])?;
-                buf.into_time(&self.path, "events/t", r.start, 0)
-            }
+            Some(f) => Ok(self.read_fast(f, r, false, true)?.0.t),
             None => h5util::read_time(&self.path, &self.t, r, 0),
         }
     }
@@ -286,8 +335,13 @@ impl DsecEventFile {
     /// returns the window's offsets `[a, b)` relative to `lk.i0`.
     fn refine(&self, lk: &Lookup, t: &[i64]) -> Result<(usize, usize), IoError> {
         check_sorted(&self.path, t, lk.lo)?;
-        self.check_lookup(t, lk.lo, lk.i0, lk.ms0)?;
-        self.check_lookup(t, lk.lo, lk.i1, lk.ms1)?;
+        let at = |i: u64| {
+            i.checked_sub(lk.lo)
+                .and_then(|k| t.get(k as usize))
+                .copied()
+        };
+        self.check_lookup(&at, lk.i0, lk.ms0)?;
+        self.check_lookup(&at, lk.i1, lk.ms1)?;
         let inner = &t[(lk.i0 - lk.lo) as usize..(lk.i1 - lk.lo) as usize];
         let a = inner.partition_point(|&v| v < lk.r0);
         let b = inner.partition_point(|&v| v < lk.r1).max(a);
@@ -295,15 +349,19 @@ impl DsecEventFile {
     }
 
     /// `ms_to_idx[ms] = i` must hold `t[i - 1] < ms * 1000 <= t[i]` for the events read
-    /// (`t` starts at index `lo`).
-    fn check_lookup(&self, t: &[i64], lo: u64, i: u64, ms: i64) -> Result<(), IoError> {
+    /// (`at(k)`: relative time of event `k`, if it was read).
+    fn check_lookup(
+        &self,
+        at: &dyn Fn(u64) -> Option<i64>,
+        i: u64,
+        ms: i64,
+    ) -> Result<(), IoError> {
         if ms < 0 || ms as usize >= self.ms_to_idx.len() {
             return Ok(());
         }
         let edge = ms.saturating_mul(1000);
-        let k = (i - lo) as usize;
-        let before_ok = k == 0 || t.get(k - 1).is_none_or(|&v| v < edge);
-        let at_ok = t.get(k).is_none_or(|&v| v >= edge);
+        let before_ok = i == 0 || at(i - 1).is_none_or(|v| v < edge);
+        let at_ok = at(i).is_none_or(|v| v >= edge);
         if before_ok && at_ok {
             return Ok(());
         }
@@ -328,50 +386,90 @@ impl DsecEventFile {
             let r = self.window_range(t0, t1)?;
             return self.read_range(r.start, r.end);
         };
-        // One parallel pass: t over [lo, hi), x/y/p over the conservative [i0, i1).
-        let (nt, nc) = ((lk.hi - lk.lo) as usize, (lk.i1 - lk.i0) as usize);
-        let mut bt = Buf::new(self.t.ty, nt);
-        let mut bx = Buf::new(self.x.ty, nc);
-        let mut by = Buf::new(self.y.ty, nc);
-        let mut bp = Buf::new(self.p.ty, nc);
-        {
-            let (c, tr) = (lk.i0..lk.i1, lk.lo..lk.hi);
-            let jobs = [
-                (&f[2], tr),
-                (&f[0], c.clone()),
-                (&f[1], c.clone()),
-                (&f[3], c),
-            ];
-            let mut outs = [
-                bt.bytes_mut(),
-                bx.bytes_mut(),
-                by.bytes_mut(),
-                bp.bytes_mut(),
-            ];
-            fastread::read_into(&self.path, &jobs, &mut outs)?;
+        let off = self.t_offset;
+        // 1. The exact start: the events of the window's first millisecond, [i0, j) (j:
+        // the first event of the next one), hold it. One chunk of times, usually still
+        // decoded from the previous window; this saves moving the whole window afterwards.
+        let j = self.ms_index(lk.ms0 + 1).clamp(lk.i0, lk.i1);
+        let (head, hb, ha) = self.read_fast_checked(f, lk.i0..j, true)?;
+        let at = |i: u64| -> Option<i64> {
+            if lk.i0 > 0 && i == lk.i0 - 1 {
+                hb
+            } else if i == j {
+                ha
+            } else if (lk.i0..j).contains(&i) {
+                Some(head.t[(i - lk.i0) as usize])
+            } else {
+                None
+            }
+        };
+        self.check_lookup(&at, lk.i0, lk.ms0)?;
+        if j < lk.i1 {
+            self.check_lookup(&at, j, lk.ms0 + 1)?;
         }
+        let a = lk.i0 + head.t.partition_point(|&v| v < lk.r0) as u64;
+        // 2. One parallel pass over [a, i1), converted and checked per chunk, then cut at
+        // the exact end.
+        let (mut ev, pb, pa) = self.read_fast_checked(f, a..lk.i1, false)?;
+        let at = |i: u64| -> Option<i64> {
+            if a > 0 && i == a - 1 {
+                pb
+            } else if i == lk.i1 {
+                pa
+            } else if (a..lk.i1).contains(&i) {
+                Some(ev.t[(i - a) as usize] - off)
+            } else {
+                None
+            }
+        };
+        self.check_lookup(&at, lk.i1, lk.ms1)?;
+        let b = ev.t.partition_point(|&v| v - off < lk.r1);
+        ev.t.truncate(b);
+        ev.x.truncate(b);
+        ev.y.truncate(b);
+        ev.p.truncate(b);
+        Ok(ev)
+    }
+
+    /// Events `r` through the direct reads (with `times_only`, only their times, relative)
+    /// with the relative times of the neighbours `r.start - 1` and `r.end` (those that
+    /// exist), checked in order with them.
+    fn read_fast_checked(
+        &self,
+        f: &[FastColumn; 4],
+        r: Range<u64>,
+        times_only: bool,
+    ) -> Result<(Events, Option<i64>, Option<i64>), IoError> {
+        let (ev, rep) = self.read_fast(f, r.clone(), true, times_only)?;
         let path = &self.path;
-        let mut t = bt.into_time(path, "events/t", lk.lo, 0)?;
-        let (a, b) = self.refine(&lk, &t)?;
-        let skip = (lk.i0 - lk.lo) as usize;
-        // One in-place pass: move the window's times to the front, made absolute (checked,
-        // `t` may be 64-bit), then cut the rest.
-        for i in 0..b - a {
-            let v = t[skip + a + i];
-            let Some(abs) = v.checked_add(self.t_offset) else {
-                let at = lk.i0 + (a + i) as u64;
-                let msg = format!("value {v} at index {at} plus t_offset overflows i64");
-                return Err(h5err(path, "events/t", msg));
-            };
-            t[i] = abs;
+        let rel = |v: Option<i128>, at: u64| -> Result<Option<i64>, IoError> {
+            v.map(|v| {
+                i64::try_from(v).map_err(|_| {
+                    h5err(
+                        path,
+                        "events/t",
+                        format!("value {v} at index {at} exceeds i64"),
+                    )
+                })
+            })
+            .transpose()
+        };
+        let before = rel(rep[0].before, r.start.saturating_sub(1))?;
+        let after = rel(rep[0].after, r.end)?;
+        let off = if times_only { 0 } else { self.t_offset };
+        let first = ev.t.first().map(|&v| v - off).or(after);
+        let last = ev.t.last().map(|&v| v - off).or(before);
+        for (i, a, b) in [
+            (r.start.wrapping_sub(1), before, first),
+            (r.end.wrapping_sub(1), last, after),
+        ] {
+            if let (Some(a), Some(b)) = (a, b) {
+                if b < a {
+                    check_sorted(path, &[a, b], i)?;
+                }
+            }
         }
-        t.truncate(b - a);
-        Ok(Events {
-            x: bx.into_u16(path, "events/x", a..b, lk.i0)?,
-            y: by.into_u16(path, "events/y", a..b, lk.i0)?,
-            t,
-            p: bp.into_polarity(path, "events/p", a..b, lk.i0)?,
-        })
+        Ok((ev, before, after))
     }
 
     /// Index range `[a, b)` of the window `[t0, t1)` (absolute µs).
@@ -521,24 +619,6 @@ struct Lookup {
     hi: u64,
 }
 
-fn check_sorted(path: &Path, t: &[i64], base: u64) -> Result<(), IoError> {
-    if let Some(i) = t.windows(2).position(|w| w[1] < w[0]) {
-        return Err(h5err(
-            path,
-            "events/t",
-            format!(
-                "not sorted: event {} ({} µs) is before event {} ({} µs); DSEC files must be \
-                 time-sorted",
-                base + i as u64 + 1,
-                t[i + 1],
-                base + i as u64,
-                t[i]
-            ),
-        ));
-    }
-    Ok(())
-}
-
 /// Direct-read handles for x, y, t, p, if every one of them allows it.
 fn fast_columns(
     path: &Path,
@@ -548,9 +628,9 @@ fn fast_columns(
     if std::env::var_os("SNOWKEY_DSEC_NO_FAST").is_some() {
         return Ok(None);
     }
-    let fh = Arc::new(std::fs::File::open(path).map_err(|e| IoError::os(path, e))?);
+    let fh = fastread::map_file(path)?;
     let base = file.userblock();
-    let mk = |c: &IntColumn| FastColumn::try_new(&c.ds, &fh, base, &c.object);
+    let mk = |c: &IntColumn| FastColumn::try_new(&c.ds, &fh, base, &c.object, c.ty);
     Ok(match (mk(cols[0]), mk(cols[1]), mk(cols[2]), mk(cols[3])) {
         (Some(x), Some(y), Some(t), Some(p)) => Some([x, y, t, p]),
         _ => None,
@@ -656,7 +736,7 @@ impl EventSource for DsecSource {
             return Ok(None);
         }
         let b = (self.next + max.max(1) as u64).min(self.end);
-        let ev = self.file.read_range(self.next, b)?;
+        let (ev, [mx, my]) = self.file.read_range_max(self.next, b)?;
         if let (Some(prev), Some(&first)) = (self.last_t, ev.t.first()) {
             if first < prev {
                 let msg = format!(
@@ -669,7 +749,6 @@ impl EventSource for DsecSource {
         self.last_t = ev.t.last().copied();
         self.next = b;
         // DSEC files carry no size: grow the declared one if the data exceed it.
-        let (mx, my) = (ev.x.iter().copied().max(), ev.y.iter().copied().max());
         check_fits(&self.file.path, "events/", mx, my)?;
         self.file.sensor = grow_to_fit(self.file.sensor, mx, my);
         Ok(Some(ev))
