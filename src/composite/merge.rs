@@ -1,10 +1,10 @@
 //! The hot loops of the compositor, per block of at most [`BLOCK`] decided background
-//! events: (1) decide every background event of the block against the per-pixel state,
-//! applying the snow intervals that start by its time (one cursor), keeping the offsets
-//! of the kept ones; (2) the refractory and contrast rules for the snow events that come
-//! before the block's last background event; (3) merge the two kept lists into the output
-//! by (time, background first). Each loop is short and branch-light, and the block's data
-//! stays in cache between them.
+//! events: (1) the refractory and contrast rules for the snow events that come before the
+//! block's last background event (they do not depend on the background); (2) one loop that
+//! decides every background event of the block against the per-pixel state, applying the
+//! snow intervals that start by its time (one cursor), and writes it to the output after
+//! the kept snow events before it, by (time, background first). The loops are short and
+//! branch-light, and the block's data stays in cache between them.
 
 use super::presence::SnowTrack;
 use super::rules::{ThinningStream, INVERT, KEEP};
@@ -36,8 +36,6 @@ pub(super) struct PixelState {
     pub active: Vec<u64>,
     /// Last surviving snow time per pixel and polarity (refractory filter).
     pub refr_last: Vec<i64>,
-    /// Scratch of one block: offsets (in the block) of the kept background events.
-    pub kept_bg: Vec<u16>,
     /// Scratch of one block: held positions of the kept snow events and their polarity.
     pub kept_snow: Vec<u32>,
     pub kept_snow_p: Vec<u8>,
@@ -215,22 +213,28 @@ impl PixelState {
     ) {
         for start in range.clone().step_by(BLOCK) {
             let r = start..(start + BLOCK).min(range.end);
-            match self.thin {
-                None => self.decide::<false>(tr, cur, bg, r.clone(), index0, c),
-                Some(_) => self.decide::<true>(tr, cur, bg, r.clone(), index0, c),
-            }
+            // The snow rules do not depend on the background: the kept snow events before
+            // the block's last background event are known first, and the decide loop
+            // writes both into the output in order.
             self.snow_rules(tr, cur, bg.t[r.end - 1], c);
-            let (kb, ks, kp) = (&self.kept_bg, &self.kept_snow, &self.kept_snow_p);
-            append(out, kb.len() + ks.len(), |o| {
-                merge_out(bg, r.start, kb, tr, ks, kp, o)
+            let ks = std::mem::take(&mut self.kept_snow);
+            let kp = std::mem::take(&mut self.kept_snow_p);
+            append(out, r.len() + ks.len(), |o| match self.thin {
+                None => self.decide::<false>(tr, cur, bg, r.clone(), index0, c, (&ks, &kp), o),
+                Some(_) => self.decide::<true>(tr, cur, bg, r.clone(), index0, c, (&ks, &kp), o),
             });
+            self.kept_snow = ks;
+            self.kept_snow_p = kp;
         }
     }
 
     /// Decide the background events `bg[range]` (at most [`BLOCK`]): apply the snow
     /// intervals that start by each one's time, keep it iff its pixel's largest end is
-    /// before it (and, with thinning, its uniform is below the keep probability).
+    /// before it (and, with thinning, its uniform is below the keep probability). Each
+    /// goes to the output (branch-free: written, and the slot advances if kept) after the
+    /// kept snow events `snow` (held positions, output polarities) that are before it.
     #[inline(never)]
+    #[allow(clippy::too_many_arguments)]
     fn decide<const THIN: bool>(
         &mut self,
         tr: &SnowTrack,
@@ -239,6 +243,8 @@ impl PixelState {
         range: std::ops::Range<usize>,
         index0: u64,
         c: &mut Counts,
+        snow: (&[u32], &[u8]),
+        o: &mut Out<'_>,
     ) {
         let base = tr.base();
         let n = tr.len();
@@ -249,16 +255,17 @@ impl PixelState {
         let total = range.len();
         let (mut occluded, mut thinned) = (0u64, 0u64);
         let r0 = range.start;
-        let (bx, by, bt) = (
+        let (bx, by, bt, bp) = (
             &bg.x[range.clone()],
             &bg.y[range.clone()],
             &bg.t[range.clone()],
+            &bg.p[range.clone()],
         );
         let mut origin = self.origin.unwrap_or(bt[0]);
-        let mut kept = std::mem::take(&mut self.kept_bg);
-        kept.clear();
-        kept.resize(total, 0);
-        let mut k = 0usize;
+        let (ks, kp) = snow;
+        let mut b = 0usize;
+        let snow_t = |b: usize| ks.get(b).map_or(i64::MAX, |&j| st[j as usize]);
+        let mut next_snow = snow_t(0);
         let occ_end = &mut self.occ_end[..];
         let active = &mut self.active[..];
         let start_of = |j: usize| st.get(j).map_or(i64::MAX, |&t| t.saturating_sub(w));
@@ -296,51 +303,27 @@ impl PixelState {
                     keep &= pass;
                 }
             }
-            kept[k] = i as u16;
-            k += keep as usize;
+            if tb > next_snow {
+                // Kept snow strictly before this event (background first at equal times).
+                while b < ks.len() && st[ks[b] as usize] < tb {
+                    let j = ks[b] as usize;
+                    o.put(sx[j], sy[j], st[j], kp[b], LABEL_SNOW, true);
+                    b += 1;
+                }
+                next_snow = snow_t(b);
+            }
+            o.put(bx[i], by[i], tb, bp[i], LABEL_BACKGROUND, keep);
         }
-        kept.truncate(k);
-        self.kept_bg = kept;
+        // The kept snow is before the block's last event, so none is left; stay exact
+        // anyway.
+        for (&j, &p) in ks[b..].iter().zip(&kp[b..]) {
+            let j = j as usize;
+            o.put(sx[j], sy[j], st[j], p, LABEL_SNOW, true);
+        }
         self.origin = Some(origin);
         cur.apply = base + apply as u64;
         c.background_dropped += occluded + thinned;
         c.background_thinned += thinned;
         c.background_kept += total as u64 - occluded - thinned;
-    }
-}
-
-/// Merge kept background events (offsets `kb` from `bg[r0]`) and kept snow events (held
-/// positions `ks`, output polarities `kp`) by time, background first at equal times.
-#[inline(never)]
-fn merge_out(
-    bg: &Events,
-    r0: usize,
-    kb: &[u16],
-    tr: &SnowTrack,
-    ks: &[u32],
-    kp: &[u8],
-    o: &mut Out<'_>,
-) {
-    let (bx, by, bt, bp) = (&bg.x[r0..], &bg.y[r0..], &bg.t[r0..], &bg.p[r0..]);
-    let (mut a, mut b) = (0usize, 0usize);
-    // Branchy on purpose: a branch-free select of both heads measured 20 % slower.
-    while a < kb.len() && b < ks.len() {
-        let i = kb[a] as usize;
-        let j = ks[b] as usize;
-        if bt[i] <= tr.t[j] {
-            o.put(bx[i], by[i], bt[i], bp[i], LABEL_BACKGROUND, true);
-            a += 1;
-        } else {
-            o.put(tr.x[j], tr.y[j], tr.t[j], kp[b], LABEL_SNOW, true);
-            b += 1;
-        }
-    }
-    for &i in &kb[a..] {
-        let i = i as usize;
-        o.put(bx[i], by[i], bt[i], bp[i], LABEL_BACKGROUND, true);
-    }
-    for (&j, &p) in ks[b..].iter().zip(&kp[b..]) {
-        let j = j as usize;
-        o.put(tr.x[j], tr.y[j], tr.t[j], p, LABEL_SNOW, true);
     }
 }

@@ -93,7 +93,6 @@ impl Compositor {
                 origin: None,
                 active: vec![0; n.div_ceil(64)],
                 refr_last: vec![i64::MIN; 2 * n],
-                kept_bg: Vec::with_capacity(BLOCK),
                 kept_snow: Vec::new(),
                 kept_snow_p: Vec::new(),
             },
