@@ -155,3 +155,34 @@ fn long_time_spans_match_reference() {
         assert_eq!(got.events, ev, "seed {seed}: events");
     }
 }
+
+/// Non-temporal stores of the output times (used for large in-memory outputs) give the
+/// same output as ordinary stores, on the streaming and the in-memory paths.
+#[test]
+fn streaming_stores_give_the_same_output() {
+    for seed in 0..3 {
+        let (bg, snow, frame, params) = long_case(700 + seed);
+        let want = composite(&bg, &snow, &frame, &params).unwrap();
+        for in_memory in [true, false] {
+            let mut c = Compositor::new(&frame, &params, snow.len()).unwrap();
+            c.set_streaming_stores(true);
+            let mut out = Composited::default();
+            c.push_snow(&snow).unwrap();
+            if in_memory {
+                c.finish_snow();
+                c.run_background(&bg, true, &mut out).unwrap();
+            } else {
+                for k in (0..bg.len()).step_by(7_777) {
+                    let b = bg.slice(k..(k + 7_777).min(bg.len()));
+                    c.push_background(&b).unwrap();
+                    c.process(&mut out);
+                }
+                c.finish_snow();
+            }
+            c.finish(&mut out);
+            assert_eq!(out.events, want.events, "seed {seed} in_memory {in_memory}");
+            assert_eq!(out.labels, want.labels, "seed {seed}");
+            assert_eq!(out.counts, want.counts, "seed {seed}");
+        }
+    }
+}

@@ -264,6 +264,9 @@ pub fn composite(
     Ok(out)
 }
 
+/// Outputs above this many events are written with non-temporal stores.
+const STREAMING_STORES_ABOVE: usize = 1 << 22;
+
 /// [`composite`] with a compositor and an output made once and reused: `c` is
 /// [reset](Compositor::reset) and `out` cleared first, their buffers (and the memory
 /// pages behind them) are kept. The result is the same as [`composite`]'s with the
@@ -284,6 +287,8 @@ pub fn composite_into(
     ev.t.reserve(n);
     ev.p.reserve(n);
     out.labels.reserve(n);
+    // A large output (> 4 M events, 56 MB) is written past the caches.
+    c.set_streaming_stores(n > STREAMING_STORES_ABOVE);
     c.push_snow(snow)?;
     c.finish_snow();
     c.run_background(bg, true, out)?;

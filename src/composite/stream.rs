@@ -94,6 +94,7 @@ impl Compositor {
                 active: vec![0; n.div_ceil(64)],
                 refr_last: vec![i64::MIN; 2 * n],
                 kept_snow: Vec::new(),
+                streaming_stores: false,
                 kept_snow_p: Vec::new(),
             },
             track: SnowTrack::new(frame.size, pp, snow_capacity),
@@ -113,6 +114,7 @@ impl Compositor {
     /// allocate (and page-fault) them again.
     pub fn reset(&mut self) {
         self.px.reset();
+        self.px.streaming_stores = false;
         self.track.reset();
         self.cur = Cursor::default();
         self.bg_buf.clear();
@@ -125,6 +127,13 @@ impl Compositor {
     }
 
     /// Counts so far.
+    /// Write the output's times with non-temporal stores, for an output far larger than
+    /// the caches that is not read again right away (see [`crate::composite::composite`]).
+    /// Until [`Compositor::reset`]. The output is the same either way.
+    pub fn set_streaming_stores(&mut self, on: bool) {
+        self.px.streaming_stores = on;
+    }
+
     pub fn counts(&self) -> Counts {
         self.counts
     }
