@@ -281,14 +281,17 @@ pub fn composite_into(
     out.clear_events();
     out.counts = Counts::default();
     let n = bg.len() + snow.len();
+    let reused = out.events.t.capacity() >= n;
     let ev = &mut out.events;
     ev.x.reserve(n);
     ev.y.reserve(n);
     ev.t.reserve(n);
     ev.p.reserve(n);
     out.labels.reserve(n);
-    // A large output (> 4 M events, 56 MB) is written past the caches.
-    c.set_streaming_stores(n > STREAMING_STORES_ABOVE);
+    // A large output (> 4 M events, 56 MB) into pages already there is written past the
+    // caches. Fresh pages are not: the kernel zeroes them through the cache on the first
+    // touch, and streaming the stores then measured slower.
+    c.set_streaming_stores(reused && n > STREAMING_STORES_ABOVE);
     c.push_snow(snow)?;
     c.finish_snow();
     c.run_background(bg, true, out)?;
