@@ -24,8 +24,9 @@ type Decoded = (u64, Arc<Vec<u8>>);
 #[derive(Debug)]
 pub(crate) struct FastColumn {
     ds: hdf5::Dataset,
-    /// The whole file, mapped read-only at open (see [`map_file`]).
-    file: Arc<memmap2::Mmap>,
+    /// The file, read with `pread` (a map would count every page read in the process's
+    /// resident set: reading a 270 MB file window by window then peaked at 287 MB).
+    file: Arc<std::fs::File>,
     base: u64,
     /// Elements per chunk.
     chunk: u64,
@@ -60,7 +61,7 @@ impl FastColumn {
     /// at all.
     pub(crate) fn try_new(
         ds: &hdf5::Dataset,
-        file: &Arc<memmap2::Mmap>,
+        file: &Arc<std::fs::File>,
         base: u64,
         object: &str,
         ty: IntType,
@@ -171,45 +172,41 @@ impl FastColumn {
                 "stored size {size} bytes is implausible (corrupt file)"
             )));
         }
-        let raw = self.bytes(off, size).map_err(err)?;
         if !self.blosc || mask & 1 != 0 {
-            if raw.len() != dest.len() {
-                return Err(err(format!(
-                    "holds {} bytes, expected {}",
-                    raw.len(),
-                    dest.len()
-                )));
+            if size != dest.len() as u64 {
+                return Err(err(format!("holds {size} bytes, expected {}", dest.len())));
             }
-            dest.copy_from_slice(raw);
-            return Ok(());
+            return self.read_at(off, dest).map_err(err);
         }
-        super::blosc::decode(raw, dest).map_err(err)
+        RAW.with(|raw| {
+            let mut raw = raw.borrow_mut();
+            raw.resize(size as usize, 0);
+            self.read_at(off, &mut raw).map_err(err)?;
+            super::blosc::decode(&raw, dest).map_err(err)
+        })
     }
 
-    /// `size` bytes of the file at `off`, or an error if they lie beyond its end.
-    fn bytes(&self, off: u64, size: u64) -> Result<&[u8], String> {
-        let len = self.file.len() as u64;
-        match off.checked_add(size) {
-            Some(end) if end <= len => Ok(&self.file[off as usize..end as usize]),
-            _ => Err(format!(
-                "{size} bytes at offset {off} lie beyond the end of the {len}-byte file \
-                 (truncated file?)"
-            )),
-        }
+    /// Fill `buf` from the file at `off`, or an error (e.g. past its end).
+    fn read_at(&self, off: u64, buf: &mut [u8]) -> Result<(), String> {
+        use std::os::unix::fs::FileExt;
+        self.file.read_exact_at(buf, off).map_err(|e| {
+            format!(
+                "reading {} bytes at offset {off} failed: {e} (truncated file?)",
+                buf.len()
+            )
+        })
     }
 }
 
-/// Map `path` read-only for direct chunk reads (no copy through `pread`). Every access is
-/// bounds-checked against the length at open; a file truncated by another process while
-/// it is being read would fault, as with any mapped reader.
-pub(crate) fn map_file(path: &Path) -> Result<Arc<memmap2::Mmap>, IoError> {
+/// Open `path` for direct chunk reads.
+pub(crate) fn open_file(path: &Path) -> Result<Arc<std::fs::File>, IoError> {
     let fh = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
-    // SAFETY: read-only private map; see the function's comment on concurrent truncation.
-    let map = unsafe { memmap2::Mmap::map(&fh) }.map_err(|e| IoError::os(path, e))?;
-    Ok(Arc::new(map))
+    Ok(Arc::new(fh))
 }
 
 thread_local! {
+    /// Compressed bytes of the chunk being decoded.
+    static RAW: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
     /// A whole decoded chunk, for chunks only partly inside a read.
     static SCRATCH: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
 }
@@ -356,7 +353,7 @@ pub(crate) fn check_chunks(
     let base = ds.file().map(|f| f.userblock()).unwrap_or(0);
     let col = FastColumn {
         ds: ds.clone(),
-        file: map_file(path)?,
+        file: open_file(path)?,
         base,
         chunk: chunk as u64,
         typesize: typesize as usize,
@@ -387,8 +384,8 @@ pub(crate) fn check_chunks(
                 "{size} stored bytes cannot hold a Blosc header"
             )));
         }
-        let head = col
-            .bytes(off, 16)
+        let mut head = [0u8; 16];
+        col.read_at(off, &mut head)
             .map_err(|m| bad(format!("its header: {m}")))?;
         let rd = |i: usize| u32::from_le_bytes([head[i], head[i + 1], head[i + 2], head[i + 3]]);
         let (nbytes, blocksize, cbytes) = (rd(4) as u64, rd(8) as u64, rd(12) as u64);

@@ -628,7 +628,7 @@ fn fast_columns(
     if std::env::var_os("SNOWKEY_DSEC_NO_FAST").is_some() {
         return Ok(None);
     }
-    let fh = fastread::map_file(path)?;
+    let fh = fastread::open_file(path)?;
     let base = file.userblock();
     let mk = |c: &IntColumn| FastColumn::try_new(&c.ds, &fh, base, &c.object, c.ty);
     Ok(match (mk(cols[0]), mk(cols[1]), mk(cols[2]), mk(cols[3])) {
