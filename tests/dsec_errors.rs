@@ -581,3 +581,18 @@ fn direct_reads_report_the_same_errors_as_hdf5_reads() {
         }
     }
 }
+
+/// Fuzz finding 9: a version-0 superblock whose driver information block (inside the
+/// superblock itself) declares 4 GB; libhdf5 allocated and zeroed that much before failing.
+/// Now refused before libhdf5 opens the file, at once and without the allocation.
+#[test]
+fn driver_block_beyond_the_file_is_refused_before_hdf5_opens_it() {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/fuzz/hdf5_driver_block_4gb.h5");
+    let t = std::time::Instant::now();
+    let e = inspect_fails(&p);
+    assert!(
+        e.contains("superblock") && e.contains("declares 4294967040 bytes"),
+        "{e}"
+    );
+    assert!(t.elapsed().as_secs_f64() < 5.0, "took {:?}", t.elapsed());
+}

@@ -180,7 +180,7 @@ fn events_header(p: &Path) -> Result<(u64, i64), String> {
 }
 
 fn rectify_header(p: &Path) -> Result<(), String> {
-    let f = hdf5::File::open(p).map_err(|e| format!("not an HDF5 file: {e}"))?;
+    let f = crate::io::dsec::h5util::open_file(p, 1 << 20).map_err(|e| e.to_string())?;
     let d = f
         .dataset("rectify_map")
         .map_err(|_| "missing dataset `rectify_map`".to_string())?;
@@ -221,7 +221,7 @@ fn snow_header(recipe: &Recipe, p: &Path, key: &str) -> Result<(), RecipeError> 
         return Err(input_err(recipe, p, key, "empty file"));
     }
     if head.starts_with(b"\x89HDF") {
-        let f = hdf5::File::open(p)
+        let f = crate::io::dsec::h5util::open_file(p, 1 << 20)
             .map_err(|e| input_err(recipe, p, key, format!("unreadable HDF5: {e}")))?;
         if f.dataset("events/t").is_err() && f.dataset("t").is_err() {
             return Err(input_err(

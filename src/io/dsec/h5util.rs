@@ -349,6 +349,7 @@ pub(crate) fn open_file(path: &Path, chunk_cache_bytes: usize) -> Result<hdf5::F
     if let Err(e) = std::fs::metadata(path) {
         return Err(IoError::os(path, e));
     }
+    check_superblock(path)?;
     hdf5::File::with_options()
         // No flock: files are only read, and a lock inherited by a child process of any
         // thread (HDF5 opens without O_CLOEXEC) would otherwise make opens fail at random.
@@ -364,6 +365,81 @@ pub(crate) fn open_file(path: &Path, chunk_cache_bytes: usize) -> Result<hdf5::F
                 format!("cannot open as HDF5: {e} (the file is truncated, corrupt or not HDF5)"),
             )
         })
+}
+
+/// Check what libhdf5 1.10 trusts in a version 0/1 superblock before it opens the file: the
+/// driver information block must lie inside the file. libhdf5 allocates and reads the size
+/// that block declares (fuzz finding 9: a 32 KB file whose driver block claimed 4 GB made
+/// it allocate and zero 4 GB). Files without a superblock signature, or with a newer
+/// superblock, are left to libhdf5.
+pub(crate) fn check_superblock(path: &Path) -> Result<(), IoError> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut f = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
+    let len = f.metadata().map_err(|e| IoError::os(path, e))?.len();
+    let bad = |m: String| h5err(path, "/", format!("corrupt HDF5 superblock: {m}"));
+    // The signature is at 0, 512, 1024, 2048, ... (after a user block).
+    let mut at = 0u64;
+    let mut head = [0u8; 96];
+    let found = loop {
+        if at + 8 > len {
+            break None;
+        }
+        f.seek(SeekFrom::Start(at))
+            .map_err(|e| IoError::os(path, e))?;
+        let n = f
+            .by_ref()
+            .take(96)
+            .read(&mut head)
+            .map_err(|e| IoError::os(path, e))?;
+        if n >= 8 && head[..8] == *b"\x89HDF\r\n\x1a\n" {
+            break Some(n);
+        }
+        at = if at == 0 { 512 } else { at * 2 };
+    };
+    let Some(n) = found else { return Ok(()) };
+    let version = head[8];
+    if version > 1 {
+        return Ok(());
+    }
+    let so = head[13] as usize;
+    if !matches!(so, 2 | 4 | 8) {
+        return Err(bad(format!("size of offsets {so}")));
+    }
+    let fields = if version == 0 { 24 } else { 28 };
+    if n < fields + 4 * so {
+        return Err(bad("it is cut short".into()));
+    }
+    let addr = |k: usize| {
+        let b = &head[fields + k * so..fields + (k + 1) * so];
+        let mut a = [0u8; 8];
+        a[..so].copy_from_slice(b);
+        let v = u64::from_le_bytes(a);
+        // All ones: the undefined address.
+        (v != u64::MAX >> (64 - 8 * so as u32)).then_some(v)
+    };
+    let base = addr(0).unwrap_or(at);
+    if let Some(drv) = addr(3) {
+        let pos = base
+            .checked_add(drv)
+            .filter(|&p| p.saturating_add(16) <= len);
+        let Some(pos) = pos else {
+            return Err(bad(format!(
+                "driver information block at {drv} lies beyond the end of the {len}-byte file"
+            )));
+        };
+        let mut b = [0u8; 16];
+        f.seek(SeekFrom::Start(pos))
+            .map_err(|e| IoError::os(path, e))?;
+        f.read_exact(&mut b).map_err(|e| IoError::os(path, e))?;
+        let size = u32::from_le_bytes([b[4], b[5], b[6], b[7]]) as u64;
+        if pos + 16 + size > len {
+            return Err(bad(format!(
+                "driver information block at {drv} declares {size} bytes, beyond the end of \
+                 the {len}-byte file"
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Read a column as `u16` (x, y), widening/narrowing any integer type with a range check.
