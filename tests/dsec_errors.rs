@@ -596,3 +596,17 @@ fn driver_block_beyond_the_file_is_refused_before_hdf5_opens_it() {
     );
     assert!(t.elapsed().as_secs_f64() < 5.0, "took {:?}", t.elapsed());
 }
+
+/// Fuzz finding 10: the root group's cached B-tree and local heap addresses (superblock
+/// symbol table entry) point at garbage; libhdf5 1.10 crashed with a NULL `memcpy` while
+/// loading the heap on the first link look-up. Now refused before libhdf5 opens the file.
+#[test]
+fn root_group_addresses_that_point_at_garbage_are_refused() {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/fuzz/hdf5_root_heap_address_garbage.h5");
+    let e = inspect_fails(&p);
+    assert!(
+        e.contains("superblock") && e.contains("root group's B-tree address 136"),
+        "{e}"
+    );
+}

@@ -379,18 +379,20 @@ pub(crate) fn check_superblock(path: &Path) -> Result<(), IoError> {
     let bad = |m: String| h5err(path, "/", format!("corrupt HDF5 superblock: {m}"));
     // The signature is at 0, 512, 1024, 2048, ... (after a user block).
     let mut at = 0u64;
-    let mut head = [0u8; 96];
+    let mut head = [0u8; 128];
     let found = loop {
         if at + 8 > len {
             break None;
         }
         f.seek(SeekFrom::Start(at))
             .map_err(|e| IoError::os(path, e))?;
-        let n = f
-            .by_ref()
-            .take(96)
-            .read(&mut head)
+        let mut buf = Vec::with_capacity(head.len());
+        f.by_ref()
+            .take(head.len() as u64)
+            .read_to_end(&mut buf)
             .map_err(|e| IoError::os(path, e))?;
+        let n = buf.len();
+        head[..n].copy_from_slice(&buf);
         if n >= 8 && head[..8] == *b"\x89HDF\r\n\x1a\n" {
             break Some(n);
         }
@@ -418,6 +420,56 @@ pub(crate) fn check_superblock(path: &Path) -> Result<(), IoError> {
         (v != u64::MAX >> (64 - 8 * so as u32)).then_some(v)
     };
     let base = addr(0).unwrap_or(at);
+    // The root group's symbol table entry follows the four addresses; with cache type 1
+    // its scratch pad holds the addresses of the group's B-tree and local heap. libhdf5
+    // 1.10 crashed (NULL memcpy while loading the heap) on a file whose heap address
+    // pointed at garbage (fuzz finding 10), so both must be what they claim, and the heap's
+    // data segment must lie inside the file.
+    let entry = fields + 4 * so;
+    if n >= entry + 2 * so + 8 + 2 * so {
+        let rd = |at: usize| {
+            let mut a = [0u8; 8];
+            a[..so].copy_from_slice(&head[at..at + so]);
+            u64::from_le_bytes(a)
+        };
+        let cache = u32::from_le_bytes(
+            head[entry + 2 * so..entry + 2 * so + 4]
+                .try_into()
+                .unwrap_or([0; 4]),
+        );
+        if cache == 1 {
+            let (tree, heap) = (rd(entry + 2 * so + 8), rd(entry + 3 * so + 8));
+            let mut sig = [0u8; 8 + 3 * 8];
+            for (what, a, want) in [("B-tree", tree, b"TREE"), ("local heap", heap, b"HEAP")] {
+                let pos = base.saturating_add(a);
+                let need = if want == b"HEAP" { 8 + 3 * so } else { 4 };
+                let ok = pos.saturating_add(need as u64) <= len && {
+                    f.seek(SeekFrom::Start(pos))
+                        .map_err(|e| IoError::os(path, e))?;
+                    f.read_exact(&mut sig[..need])
+                        .map_err(|e| IoError::os(path, e))?;
+                    &sig[..4] == want
+                };
+                if !ok {
+                    return Err(bad(format!(
+                        "the root group's {what} address {a} does not point at one"
+                    )));
+                }
+            }
+            let field = |k: usize| {
+                let mut a = [0u8; 8];
+                a[..so].copy_from_slice(&sig[8 + k * so..8 + (k + 1) * so]);
+                u64::from_le_bytes(a)
+            };
+            let (size, data) = (field(0), field(2));
+            if base.saturating_add(data).saturating_add(size) > len {
+                return Err(bad(format!(
+                    "the root group's local heap has {size} bytes at {data}, beyond the end of \
+                     the {len}-byte file"
+                )));
+            }
+        }
+    }
     if let Some(drv) = addr(3) {
         let pos = base
             .checked_add(drv)
