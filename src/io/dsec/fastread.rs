@@ -540,20 +540,13 @@ impl CTask<'_> {
         let whole = self.lo == 0 && self.hi as u64 == col.chunk;
         let all_out = self.out_lo == self.lo && self.out_hi == self.hi;
         if self.hit.is_none() && whole && all_out && !self.keep {
-            let loc = col.locate(path, self.c)?;
-            let ty = col.ty;
-            if let Some(bytes) = self.dest.native_bytes(ty) {
+            // The whole chunk in the destination's own type: decode straight into it.
+            if let Some(bytes) = self.dest.native_bytes(col.ty) {
+                let loc = col.locate(path, self.c)?;
                 col.decode_into(path, self.c, loc, bytes)?;
                 self.finish_native(path, col, start, &mut out)?;
                 return Ok(out);
             }
-            return SCRATCH.with(|s| {
-                let mut s = s.borrow_mut();
-                s.resize(col.chunk_bytes(), 0);
-                col.decode_into(path, self.c, loc, &mut s)?;
-                self.convert(path, col, &s, start, &mut out)?;
-                Ok(out)
-            });
         }
         if let Some(h) = self.hit.clone() {
             self.convert(path, col, &h, start, &mut out)?;
