@@ -59,6 +59,13 @@ impl Default for Craft {
     }
 }
 
+/// A file found by the `hdf5` fuzz target, kept in `tests/data/fuzz/`.
+fn fuzzed(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/fuzz")
+        .join(name)
+}
+
 /// Write a DSEC-like file with the given defects (via the hdf5 crate directly).
 fn craft(dir: &Path, name: &str, c: Craft) -> PathBuf {
     let path = dir.join(name);
@@ -437,8 +444,7 @@ fn blosc_chunk_header_that_disagrees_is_refused() {
 /// it took for 4096 unfiltered ones. Now refused before HDF5 reads it.
 #[test]
 fn unfiltered_chunk_smaller_than_a_chunk_is_refused() {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data/fuzz/hdf5_chunk_larger_than_stored.h5");
+    let p = fuzzed("hdf5_chunk_larger_than_stored.h5");
     let e = inspect_fails(&p);
     assert!(
         e.contains("`events/t`") && e.contains("unfiltered chunk is 4096 bytes"),
@@ -472,8 +478,7 @@ fn ms_to_idx_longer_than_the_recording_is_refused() {
 /// dataset is opened.
 #[test]
 fn compact_dataset_smaller_than_its_shape_is_refused() {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data/fuzz/hdf5_compact_smaller_than_shape.h5");
+    let p = fuzzed("hdf5_compact_smaller_than_shape.h5");
     let e = inspect_fails(&p);
     assert!(
         e.contains("`events/y`") && e.contains("compact with 2 bytes stored") && e.contains("6000"),
@@ -587,7 +592,7 @@ fn direct_reads_report_the_same_errors_as_hdf5_reads() {
 /// Now refused before libhdf5 opens the file, at once and without the allocation.
 #[test]
 fn driver_block_beyond_the_file_is_refused_before_hdf5_opens_it() {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/fuzz/hdf5_driver_block_4gb.h5");
+    let p = fuzzed("hdf5_driver_block_4gb.h5");
     let t = std::time::Instant::now();
     let e = inspect_fails(&p);
     assert!(
@@ -602,8 +607,7 @@ fn driver_block_beyond_the_file_is_refused_before_hdf5_opens_it() {
 /// loading the heap on the first link look-up. Now refused before libhdf5 opens the file.
 #[test]
 fn root_group_addresses_that_point_at_garbage_are_refused() {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data/fuzz/hdf5_root_heap_address_garbage.h5");
+    let p = fuzzed("hdf5_root_heap_address_garbage.h5");
     let e = inspect_fails(&p);
     assert!(
         e.contains("superblock") && e.contains("root group's B-tree address 136"),

@@ -663,14 +663,7 @@ pub(crate) fn read_converted(path: &Path, jobs: Vec<Job<'_>>) -> Result<Vec<JobR
     for (k, job) in jobs.into_iter().enumerate() {
         let (col, r) = (job.col, job.range.clone());
         if r.end > col.len || r.start > r.end || job.dest.len() as u64 != r.end - r.start {
-            return Err(h5err(
-                path,
-                &col.object,
-                format!(
-                    "read of [{}, {}) outside its {} elements",
-                    r.start, r.end, col.len
-                ),
-            ));
+            return Err(super::h5util::range_err(path, &col.object, &r, col.len));
         }
         // Decode range: one element more on each side when peeking (if it exists).
         let d0 = if job.peek {

@@ -238,14 +238,7 @@ impl IntColumn {
         r: Range<u64>,
     ) -> Result<Vec<S>, IoError> {
         if r.end > self.len || r.start > r.end {
-            return Err(h5err(
-                path,
-                &self.object,
-                format!(
-                    "read of [{}, {}) outside its {} elements",
-                    r.start, r.end, self.len
-                ),
-            ));
+            return Err(range_err(path, &self.object, &r, self.len));
         }
         if r.start == r.end {
             return Ok(Vec::new());
@@ -412,10 +405,7 @@ pub(crate) fn check_superblock(path: &Path) -> Result<(), IoError> {
         return Err(bad("it is cut short".into()));
     }
     let addr = |k: usize| {
-        let b = &head[fields + k * so..fields + (k + 1) * so];
-        let mut a = [0u8; 8];
-        a[..so].copy_from_slice(b);
-        let v = u64::from_le_bytes(a);
+        let v = le_uint(&head[fields + k * so..fields + (k + 1) * so]);
         // All ones: the undefined address.
         (v != u64::MAX >> (64 - 8 * so as u32)).then_some(v)
     };
@@ -427,11 +417,7 @@ pub(crate) fn check_superblock(path: &Path) -> Result<(), IoError> {
     // data segment must lie inside the file.
     let entry = fields + 4 * so;
     if n >= entry + 2 * so + 8 + 2 * so {
-        let rd = |at: usize| {
-            let mut a = [0u8; 8];
-            a[..so].copy_from_slice(&head[at..at + so]);
-            u64::from_le_bytes(a)
-        };
+        let rd = |at: usize| le_uint(&head[at..at + so]);
         let cache = u32::from_le_bytes(
             head[entry + 2 * so..entry + 2 * so + 4]
                 .try_into()
@@ -456,11 +442,7 @@ pub(crate) fn check_superblock(path: &Path) -> Result<(), IoError> {
                     )));
                 }
             }
-            let field = |k: usize| {
-                let mut a = [0u8; 8];
-                a[..so].copy_from_slice(&sig[8 + k * so..8 + (k + 1) * so]);
-                u64::from_le_bytes(a)
-            };
+            let field = |k: usize| le_uint(&sig[8 + k * so..8 + (k + 1) * so]);
             let (size, data) = (field(0), field(2));
             if base.saturating_add(data).saturating_add(size) > len {
                 return Err(bad(format!(
@@ -492,6 +474,25 @@ pub(crate) fn check_superblock(path: &Path) -> Result<(), IoError> {
         }
     }
     Ok(())
+}
+
+/// An unsigned little-endian integer of 1 to 8 bytes.
+fn le_uint(b: &[u8]) -> u64 {
+    let mut a = [0u8; 8];
+    a[..b.len()].copy_from_slice(b);
+    u64::from_le_bytes(a)
+}
+
+/// The error for a read of `r` outside a dataset of `len` elements.
+pub(crate) fn range_err(path: &Path, object: &str, r: &Range<u64>, len: u64) -> IoError {
+    h5err(
+        path,
+        object,
+        format!(
+            "read of [{}, {}) outside its {len} elements",
+            r.start, r.end
+        ),
+    )
 }
 
 /// Read a column as `u16` (x, y), widening/narrowing any integer type with a range check.

@@ -202,58 +202,37 @@ impl DsecEventFile {
     ) -> Result<(Events, Vec<fastread::JobReport>), IoError> {
         use fastread::{uninit_slice, Dest, Job};
         let n = (r.end.saturating_sub(r.start)) as usize;
-        if times_only {
-            let mut t = Vec::new();
-            // SAFETY: as below.
-            unsafe {
-                let job = Job {
-                    col: &f[2],
-                    range: r,
-                    dest: Dest::Time(uninit_slice(&mut t, n), 0),
-                    peek,
-                };
-                let rep = fastread::read_converted(&self.path, vec![job])?;
-                t.set_len(n);
-                let ev = Events { t, ..Events::new() };
-                return Ok((ev, rep));
-            }
-        }
         let (mut t, mut x, mut y, mut p) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        // Times only: relative (no offset), the other columns stay empty.
+        let (off, cols) = if times_only {
+            (0, 0)
+        } else {
+            (self.t_offset, n)
+        };
         // SAFETY: `read_converted` writes every element of each destination or returns an
         // error; the lengths are set only after it succeeded (else the vectors stay empty).
         // The element types are plain integers.
         unsafe {
-            let jobs = vec![
-                Job {
-                    col: &f[2],
-                    range: r.clone(),
-                    dest: Dest::Time(uninit_slice(&mut t, n), self.t_offset),
-                    peek,
-                },
-                Job {
-                    col: &f[0],
-                    range: r.clone(),
-                    dest: Dest::Coord(uninit_slice(&mut x, n)),
-                    peek: false,
-                },
-                Job {
-                    col: &f[1],
-                    range: r.clone(),
-                    dest: Dest::Coord(uninit_slice(&mut y, n)),
-                    peek: false,
-                },
-                Job {
-                    col: &f[3],
-                    range: r.clone(),
-                    dest: Dest::Pol(uninit_slice(&mut p, n)),
-                    peek: false,
-                },
-            ];
+            let job = |col, dest| Job {
+                col,
+                range: r.clone(),
+                dest,
+                peek: false,
+            };
+            let mut jobs = vec![Job {
+                peek,
+                ..job(&f[2], Dest::Time(uninit_slice(&mut t, n), off))
+            }];
+            if !times_only {
+                jobs.push(job(&f[0], Dest::Coord(uninit_slice(&mut x, n))));
+                jobs.push(job(&f[1], Dest::Coord(uninit_slice(&mut y, n))));
+                jobs.push(job(&f[3], Dest::Pol(uninit_slice(&mut p, n))));
+            }
             let rep = fastread::read_converted(&self.path, jobs)?;
             t.set_len(n);
-            x.set_len(n);
-            y.set_len(n);
-            p.set_len(n);
+            x.set_len(cols);
+            y.set_len(cols);
+            p.set_len(cols);
             Ok((Events { x, y, t, p }, rep))
         }
     }
