@@ -10,6 +10,8 @@ APT_PACKAGES := libhdf5-dev pkg-config time
 ORT_LIB = $(shell ls $(VENV)/lib/python3*/site-packages/onnxruntime/capi/libonnxruntime.so.* 2>/dev/null | head -n 1)
 export ORT_DYLIB_PATH ?= $(ORT_LIB)
 export SNOWKEY_PYTHON := $(abspath $(PY))
+# cmake >= 3.26 for the HDF5 2.2.0 source build (the default `static` feature) comes from the venv.
+export PATH := $(abspath $(VENV))/bin:$(PATH)
 DEMO_OUT ?= demo-out
 # The shared fixtures (data written by other tools) sit next to the repository.
 SNOWKEY_FIXTURES ?= $(firstword $(foreach d,$(CURDIR)/../shared/fixtures $(CURDIR)/../../shared/fixtures /work/shared/fixtures,$(if $(wildcard $(d)/README.md),$(abspath $(d)))))

@@ -69,7 +69,12 @@ fn fuzzed(name: &str) -> PathBuf {
 /// Write a DSEC-like file with the given defects (via the hdf5 crate directly).
 fn craft(dir: &Path, name: &str, c: Craft) -> PathBuf {
     let path = dir.join(name);
-    let f = hdf5::File::create(&path).unwrap();
+    // The oldest file format, as h5py writes by default (DSEC's own files): object headers
+    // without checksums, so the tests below can patch bytes of a message in place.
+    let f = hdf5::File::with_options()
+        .with_fapl(|p| p.libver_earliest())
+        .create(&path)
+        .unwrap();
     let g = f.create_group("events").unwrap();
     let n = c.t.len();
     if c.skip != "x" {
@@ -475,13 +480,28 @@ fn ms_to_idx_longer_than_the_recording_is_refused() {
 
 /// Fuzz finding 8: a compact `u16` dataset whose layout message holds 2 bytes of data for
 /// 3000 elements; libhdf5 1.10 copied past the buffer on `H5Dread`. Now refused when the
-/// dataset is opened.
+/// dataset is opened: by HDF5 2.2 itself (the default build), or by snowkey's own size check
+/// when linked against Debian's 1.10 (`--no-default-features`).
 #[test]
 fn compact_dataset_smaller_than_its_shape_is_refused() {
     let p = fuzzed("hdf5_compact_smaller_than_shape.h5");
     let e = inspect_fails(&p);
+    let own_check = e.contains("compact with 2 bytes stored") && e.contains("6000");
+    let hdf5_2 = e.contains("size of compact dataset's data buffer doesn't match");
+    assert!(e.contains("`events/y`") && (own_check || hdf5_2), "{e}");
+}
+
+/// Fuzz finding 11: a layout message with a chunk dimension of 0. Debian's libhdf5 1.10.8
+/// divides by it inside `H5Dopen` (SIGFPE, before snowkey can look at the layout); HDF5 2.2,
+/// which the default build links, refuses it. The process must exit with an error naming
+/// the file and the dataset, not a signal.
+#[cfg(feature = "static")]
+#[test]
+fn zero_chunk_dimension_is_refused_not_a_crash() {
+    let p = fuzzed("hdf5_chunk_dim_zero.h5");
+    let e = inspect_fails(&p);
     assert!(
-        e.contains("`events/y`") && e.contains("compact with 2 bytes stored") && e.contains("6000"),
+        e.contains("`events/t`") && e.contains("bad dimensions for chunked storage"),
         "{e}"
     );
 }

@@ -142,6 +142,27 @@ fn writer_round_trip_with_labels_and_ms_to_idx() {
     assert_eq!(names.len(), 1, "no temp files left: {names:?}");
 }
 
+/// Two writes of the same events, a second apart, give the same bytes (no object times in
+/// the headers), in the oldest HDF5 file format (superblock version 0, as h5py writes).
+#[test]
+fn writer_output_is_byte_identical_across_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let ev = synthetic(20_000, 5_000_000, 3);
+    let write = |name: &str| {
+        let path = dir.path().join(name);
+        let mut w = DsecWriter::create(&path, DsecWriteOptions::default()).unwrap();
+        w.write(&ev, None).unwrap();
+        w.finish().unwrap();
+        std::fs::read(path).unwrap()
+    };
+    let a = write("a.h5");
+    std::thread::sleep(std::time::Duration::from_millis(1100));
+    let b = write("b.h5");
+    assert!(a == b, "two runs wrote different bytes");
+    assert_eq!(&a[..8], b"\x89HDF\r\n\x1a\n");
+    assert_eq!(a[8], 0, "superblock version");
+}
+
 #[test]
 fn writer_default_offset_is_first_event_and_drop_leaves_nothing() {
     let dir = tempfile::tempdir().unwrap();

@@ -161,8 +161,7 @@ impl EvsnowH5Writer {
     pub fn create(path: impl AsRef<Path>, with_label: bool) -> Result<Self, IoError> {
         let path = path.as_ref();
         let out = TempOutput::new(path)?;
-        let file = hdf5::File::create(out.tmp_path())
-            .map_err(|e| h5err(path, "/", format!("cannot create: {e}")))?;
+        let file = crate::io::dsec::h5util::create_file(out.tmp_path(), path)?;
         let comp = Compression::Deflate(4);
         let c = 16384;
         let label = if with_label {

@@ -336,6 +336,19 @@ pub(crate) fn link_exists(g: &hdf5::Group, object: &str) -> bool {
     !cur.is_empty()
 }
 
+/// Create an HDF5 file for writing (at a temporary path; `shown` is the path errors name).
+/// Two settings make the output the same on every HDF5 version and every run: the oldest
+/// file format (what h5py writes by default and what DSEC's own files use, readable by any
+/// HDF5 since 1.8), and no object times (otherwise each run's clock ends up in the object
+/// headers, and two identical runs write different bytes).
+pub(crate) fn create_file(tmp: &Path, shown: &Path) -> Result<hdf5::File, IoError> {
+    hdf5::File::with_options()
+        .with_fapl(|p| p.libver_earliest())
+        .with_fcpl(|p| p.obj_track_times(false))
+        .create(tmp)
+        .map_err(|e| h5err(shown, "/", format!("cannot create: {e}")))
+}
+
 /// Open an HDF5 file for reading, mapping failures (missing, truncated, not HDF5) to
 /// errors naming the file.
 pub(crate) fn open_file(path: &Path, chunk_cache_bytes: usize) -> Result<hdf5::File, IoError> {

@@ -120,8 +120,7 @@ pub fn write_rectify_map(path: impl AsRef<Path>, m: &RectifyMap) -> Result<(), I
     }
     let out = TempOutput::new(path)?;
     {
-        let file = hdf5::File::create(out.tmp_path())
-            .map_err(|e| h5err(path, "/", format!("cannot create: {e}")))?;
+        let file = super::h5util::create_file(out.tmp_path(), path)?;
         let flat: Vec<f32> = m.map.iter().flat_map(|c| c.iter().copied()).collect();
         file.new_dataset::<f32>()
             .shape((h, w, 2))

@@ -56,8 +56,7 @@ impl DsecWriter {
             return Err(IoError::format(path, "zstd level must be 0..=9"));
         }
         let out = TempOutput::new(path)?;
-        let file = hdf5::File::create(out.tmp_path())
-            .map_err(|e| h5err(path, "/", format!("cannot create: {e}")))?;
+        let file = super::h5util::create_file(out.tmp_path(), path)?;
         let g = file
             .create_group("events")
             .map_err(|e| h5err(path, "events", format!("cannot create: {e}")))?;
