@@ -181,3 +181,41 @@ fn unsorted_batches_are_rejected() {
     let e = c.push_background(&out).unwrap_err().to_string();
     assert!(e.contains("background") && e.contains("outside"), "{e}");
 }
+
+/// Snow batches are checked piece by piece (4096 events) as they are appended: a time that
+/// goes back, or an event outside the sensor, at or around a piece boundary is reported
+/// with its index in the whole snow stream, as a check of the whole batch would.
+#[test]
+fn snow_errors_name_the_global_index_at_piece_boundaries() {
+    let size = SensorSize::new(W, H);
+    let f = Frame::uniform_brightness(size, vec![0.2; size.pixels()], 0.9);
+    let n = 3 * 4096 + 17;
+    for bad in [4095usize, 4096, 4097, 8192, n - 1] {
+        for what in ["time", "sensor"] {
+            let mut c = Compositor::new(&f, &CompositeParams::default(), 0).unwrap();
+            let mut x: Vec<u16> = (0..n).map(|i| (i % W as usize) as u16).collect();
+            let mut t: Vec<i64> = (0..n as i64).map(|i| 100 + i).collect();
+            if what == "time" {
+                t[bad] = t[bad - 1] - 1;
+            } else {
+                x[bad] = W;
+            }
+            let ev = Events {
+                x,
+                y: vec![0; n],
+                t,
+                p: vec![1; n],
+            };
+            // A first batch of 5 events: the indices are global across batches.
+            let first =
+                Events::from_arrays(vec![0; 5], vec![0; 5], vec![0; 5], vec![1; 5]).unwrap();
+            c.push_snow(&first).unwrap();
+            let e = c.push_snow(&ev).unwrap_err().to_string();
+            let want = format!("event {}", bad + 5);
+            assert!(
+                e.contains("snow") && e.contains(&want),
+                "{what} at {bad}: {e}"
+            );
+        }
+    }
+}

@@ -85,6 +85,32 @@ pub struct SnowTrack {
     pub(crate) end: Vec<i64>,
 }
 
+/// A hint to bring the cache line of `v` in; no effect on results.
+#[inline(always)]
+pub(super) fn prefetch<T>(v: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch never faults and has no architectural effect.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        _mm_prefetch::<_MM_HINT_T0>(v as *const T as *const i8);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = v;
+}
+
+/// A hint to bring the cache line of `v` into L2 (for data needed a little later).
+#[inline(always)]
+pub(super) fn prefetch_l2<T>(v: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch never faults and has no architectural effect.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T1};
+        _mm_prefetch::<_MM_HINT_T1>(v as *const T as *const i8);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = v;
+}
+
 /// Most snow events a [`SnowTrack`] holds at once (ON chains are 32-bit distances).
 pub const MAX_HELD: usize = u32::MAX as usize;
 
@@ -136,31 +162,156 @@ impl SnowTrack {
         self.p.push(p);
         self.prev.push(0);
         self.end.push(t.saturating_add(self.w));
-        self.pair_new(self.t.len() - 1);
+        let i = self.t.len() - 1;
+        self.pairing().pair(i);
     }
 
-    /// Append a whole batch (events inside the sensor, in stream order).
+    /// Append a whole batch (events inside the sensor, in stream order). The batch is
+    /// copied and paired in pieces small enough to stay in cache, so each input byte is
+    /// read from memory once.
     pub fn extend(&mut self, ev: &Events) {
-        let start = self.t.len();
-        self.x.extend_from_slice(&ev.x);
-        self.y.extend_from_slice(&ev.y);
-        self.t.extend_from_slice(&ev.t);
-        self.p.extend_from_slice(&ev.p);
-        self.prev.resize(self.t.len(), 0);
+        self.extend_checked(ev, |_| Ok::<(), std::convert::Infallible>(()))
+            .unwrap_or_else(|e| match e {});
+    }
+
+    /// [`SnowTrack::extend`], with `check(range)` run on each piece of `ev` before it is
+    /// appended (the input check reads the piece from memory, the copy then finds it in
+    /// cache). On an error the pieces before the bad one stay appended.
+    pub fn extend_checked<E>(
+        &mut self,
+        ev: &Events,
+        mut check: impl FnMut(std::ops::Range<usize>) -> Result<(), E>,
+    ) -> Result<(), E> {
+        const PIECE: usize = 4096;
+        // How many events ahead the pixel table entry is prefetched.
+        const AHEAD: usize = 16;
+        let n = ev.len();
+        self.x.reserve(n);
+        self.y.reserve(n);
+        self.t.reserve(n);
+        self.p.reserve(n);
+        self.prev.reserve(n);
+        self.end.reserve(n);
         let w = self.w;
-        self.end.extend(ev.t.iter().map(|&t| t.saturating_add(w)));
-        for i in start..self.t.len() {
-            self.pair_new(i);
+        for a in (0..n).step_by(PIECE) {
+            let b = (a + PIECE).min(n);
+            check(a..b)?;
+            let start = self.t.len();
+            self.x.extend_from_slice(&ev.x[a..b]);
+            self.y.extend_from_slice(&ev.y[a..b]);
+            self.t.extend_from_slice(&ev.t[a..b]);
+            self.p.extend_from_slice(&ev.p[a..b]);
+            self.prev.resize(self.t.len(), 0);
+            self.end
+                .extend(ev.t[a..b].iter().map(|&t| t.saturating_add(w)));
+            let end = self.t.len();
+            // The next piece, fetched into L2 while this one is paired.
+            let next = b..(b + PIECE).min(n);
+            let (nx, ny, nt, np) = (
+                &ev.x[next.clone()],
+                &ev.y[next.clone()],
+                &ev.t[next.clone()],
+                &ev.p[next],
+            );
+            let mut v = self.pairing();
+            for (q, i) in (start..end).enumerate() {
+                // The pixel table (8 bytes per pixel) is larger than L2: ask for the entry
+                // of an event a few places ahead, so its miss overlaps this one's work.
+                if i + AHEAD < end {
+                    prefetch(&v.pending[v.pixel(i + AHEAD)]);
+                }
+                if q % 8 == 0 && q < nt.len() {
+                    prefetch_l2(&nt[q]);
+                    if q % 32 == 0 {
+                        prefetch_l2(&nx[q]);
+                        prefetch_l2(&ny[q]);
+                        if q % 64 == 0 {
+                            prefetch_l2(&np[q]);
+                        }
+                    }
+                }
+                v.pair(i);
+            }
         }
+        Ok(())
+    }
+
+    /// The pairing state, borrowed field by field (so the hot loop keeps them in registers).
+    fn pairing(&mut self) -> Pairing<'_> {
+        Pairing {
+            width: self.width,
+            m: self.m,
+            base: self.base,
+            pending: &mut self.pending,
+            x: &self.x,
+            y: &self.y,
+            t: &self.t,
+            p: &self.p,
+            prev: &mut self.prev,
+            end: &mut self.end,
+        }
+    }
+
+    /// Drop the events before global index `g`, but never one that an OFF still to come
+    /// could pair with (time `>= t_last - m`).
+    pub fn evict_before(&mut self, g: u64) {
+        let Some(&last) = self.t.last() else { return };
+        let keep_t = last.saturating_sub(self.m);
+        let by_time = self.t.partition_point(|&t| t < keep_t) as u64;
+        let n = (g.saturating_sub(self.base)).min(by_time) as usize;
+        if n == 0 {
+            return;
+        }
+        self.x.drain(..n);
+        self.y.drain(..n);
+        self.t.drain(..n);
+        self.p.drain(..n);
+        self.prev.drain(..n);
+        self.end.drain(..n);
+        self.base += n as u64;
+    }
+
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// The occluded interval `[t - w, end]` of the held event at local position `i`.
+    pub fn interval_at(&self, i: usize) -> (i64, i64) {
+        (self.t[i].saturating_sub(self.w), self.end[i])
+    }
+}
+
+/// The fields of a [`SnowTrack`] that pairing reads and writes.
+struct Pairing<'a> {
+    width: usize,
+    m: i64,
+    base: u64,
+    pending: &'a mut [u64],
+    x: &'a [u16],
+    y: &'a [u16],
+    t: &'a [i64],
+    p: &'a [u8],
+    prev: &'a mut [u32],
+    end: &'a mut [i64],
+}
+
+impl Pairing<'_> {
+    #[inline(always)]
+    fn pixel(&self, i: usize) -> usize {
+        self.y[i] as usize * self.width + self.x[i] as usize
     }
 
     /// Pairing of the event stored at local position `i`: an ON joins its pixel's pending
     /// ONs; an OFF closes them, extending the first ON within `m`'s interval to the OFF.
     #[inline(always)]
-    fn pair_new(&mut self, i: usize) {
+    fn pair(&mut self, i: usize) {
         let g = self.base + i as u64;
         let t = self.t[i];
-        let px = self.y[i] as usize * self.width + self.x[i] as usize;
+        let px = self.pixel(i);
         if self.p[i] != 0 {
             let k = std::mem::replace(&mut self.pending[px], g);
             if k != NONE && k >= self.base {
@@ -195,38 +346,6 @@ impl SnowTrack {
             }
             j -= d;
         }
-    }
-
-    /// Drop the events before global index `g`, but never one that an OFF still to come
-    /// could pair with (time `>= t_last - m`).
-    pub fn evict_before(&mut self, g: u64) {
-        let Some(&last) = self.t.last() else { return };
-        let keep_t = last.saturating_sub(self.m);
-        let by_time = self.t.partition_point(|&t| t < keep_t) as u64;
-        let n = (g.saturating_sub(self.base)).min(by_time) as usize;
-        if n == 0 {
-            return;
-        }
-        self.x.drain(..n);
-        self.y.drain(..n);
-        self.t.drain(..n);
-        self.p.drain(..n);
-        self.prev.drain(..n);
-        self.end.drain(..n);
-        self.base += n as u64;
-    }
-
-    pub fn len(&self) -> usize {
-        self.t.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.t.is_empty()
-    }
-
-    /// The occluded interval `[t - w, end]` of the held event at local position `i`.
-    pub fn interval_at(&self, i: usize) -> (i64, i64) {
-        (self.t[i].saturating_sub(self.w), self.end[i])
     }
 }
 

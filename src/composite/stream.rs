@@ -148,18 +148,28 @@ impl Compositor {
         if self.snow_done {
             return Err(CompositeError::AfterFinish { stream: "snow" });
         }
-        check_batch(ev, self.snow_last_t, self.track.end(), self.size).map_err(|source| {
-            CompositeError::Stream {
-                stream: "snow",
-                source,
-            }
-        })?;
+        let err = |source| CompositeError::Stream {
+            stream: "snow",
+            source,
+        };
+        check_lengths(ev).map_err(err)?;
         if self.track.len() + ev.len() > MAX_HELD {
             return Err(CompositeError::TooManyHeld {
                 held: self.track.len() + ev.len(),
             });
         }
-        self.track.extend(ev);
+        // Checked piece by piece as it is appended (one pass over the input's memory).
+        let (prev_last, index0, size) = (self.snow_last_t, self.track.end(), self.size);
+        self.track
+            .extend_checked(ev, |r| {
+                let before = if r.start == 0 {
+                    prev_last
+                } else {
+                    Some(ev.t[r.start - 1])
+                };
+                check_range(ev, r, before, index0, size)
+            })
+            .map_err(err)?;
         if let Some(&t) = ev.t.last() {
             self.snow_last_t = Some(t);
         }
