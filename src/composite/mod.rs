@@ -16,6 +16,7 @@ pub use presence::{coverage_matte, coverage_to_u16, covered_us, PresenceParams};
 pub use rules::{thinning_uniform, Blend, Polarity, ThinningKey};
 pub use stream::Compositor;
 
+use crate::events::pages::advise_huge;
 use crate::events::{Events, EventsError, Micros, SensorSize};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -288,6 +289,14 @@ pub fn composite_into(
     ev.t.reserve(n);
     ev.p.reserve(n);
     out.labels.reserve(n);
+    if !reused {
+        for c in [&ev.x, &ev.y] {
+            advise_huge(c);
+        }
+        advise_huge(&ev.t);
+        advise_huge(&ev.p);
+        advise_huge(&out.labels);
+    }
     // A large output (> 4 M events, 56 MB) into pages already there is written past the
     // caches. Fresh pages are not: the kernel zeroes them through the cache on the first
     // touch, and streaming the stores then measured slower.

@@ -7,6 +7,7 @@
 //! interval `[t, t_off]` (when it opens one) is the single interval
 //! `[t - w, max(t + w, t_off)]` ([`event_interval`]): the window contains `t`.
 
+use crate::events::pages::advise_huge;
 use crate::events::{Events, Micros, SensorSize};
 
 /// Marker for "no event" in global-index fields.
@@ -192,6 +193,15 @@ impl SnowTrack {
         self.p.reserve(n);
         self.prev.reserve(n);
         self.end.reserve(n);
+        // Nothing held yet: the buffers' pages may not have been touched.
+        if self.t.is_empty() {
+            advise_huge(&self.x);
+            advise_huge(&self.y);
+            advise_huge(&self.t);
+            advise_huge(&self.p);
+            advise_huge(&self.prev);
+            advise_huge(&self.end);
+        }
         let w = self.w;
         for a in (0..n).step_by(PIECE) {
             let b = (a + PIECE).min(n);

@@ -3,6 +3,7 @@
 //! Times are absolute microseconds ([`Micros`]). Polarity is `1` ON (brighter), `0` OFF.
 
 mod merge;
+pub mod pages;
 mod units;
 
 pub use merge::{kmerge, kmerge_by_index};
