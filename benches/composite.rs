@@ -5,7 +5,10 @@
 //!
 //! `SNOWKEY_BENCH_SCALE` (default 1.0) scales the event counts for quick runs.
 
-use criterion::measurement::{Measurement, ValueFormatter, WallTime};
+#[path = "common/cputime.rs"]
+mod cputime;
+use cputime::CpuTime;
+use criterion::measurement::Measurement;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -15,7 +18,6 @@ use snowkey::composite::{
 use snowkey::simulate::{simulate_snow_to_events, SnowParams};
 use snowkey::{Events, Micros, SensorSize};
 use std::sync::OnceLock;
-use std::time::Duration;
 
 const W: u16 = 640;
 const H: u16 = 480;
@@ -167,43 +169,6 @@ fn straightforward(bg: &Events, snow: &Events, frame: &Frame, p: &CompositeParam
     out.len()
 }
 
-/// Thread CPU time: the compositor is single-threaded, so this is the per-core rate even
-/// when the machine is shared and loaded.
-struct CpuTime(WallTime);
-
-fn thread_cpu() -> Duration {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes one timespec into the valid pointer given.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
-}
-
-impl Measurement for CpuTime {
-    type Intermediate = Duration;
-    type Value = Duration;
-    fn start(&self) -> Duration {
-        thread_cpu()
-    }
-    fn end(&self, i: Duration) -> Duration {
-        thread_cpu().saturating_sub(i)
-    }
-    fn add(&self, a: &Duration, b: &Duration) -> Duration {
-        *a + *b
-    }
-    fn zero(&self) -> Duration {
-        Duration::ZERO
-    }
-    fn to_f64(&self, v: &Duration) -> f64 {
-        v.as_nanos() as f64
-    }
-    fn formatter(&self) -> &dyn ValueFormatter {
-        self.0.formatter()
-    }
-}
-
 struct Data {
     bg: Events,
     snow: Events,
@@ -342,7 +307,7 @@ fn cli_file_to_file(c: &mut Criterion) {
 
 criterion_group! {
     name = cpu;
-    config = Criterion::default().with_measurement(CpuTime(WallTime));
+    config = Criterion::default().with_measurement(CpuTime);
     targets = cpu_benches
 }
 criterion_group!(wall, wall_benches);

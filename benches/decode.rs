@@ -3,7 +3,11 @@
 //!
 //! `cargo bench --bench decode -- --warm-up-time 1 --measurement-time 3`
 
-use criterion::measurement::{Measurement, ValueFormatter, WallTime};
+#[path = "common/cputime.rs"]
+mod cputime;
+#[path = "common/fixtures.rs"]
+mod fixtures;
+use cputime::CpuTime;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use snowkey::io::prophesee::synth::{synthetic_stream, SynthOptions};
 use snowkey::io::prophesee::{
@@ -15,42 +19,6 @@ use std::hint::black_box;
 use std::path::PathBuf;
 
 const N: usize = 10_000_000;
-
-/// CPU time of the benchmark thread (`/proc/thread-self/schedstat`, ns): on a shared,
-/// loaded machine wall time mostly measures the other processes.
-pub struct CpuTime;
-
-fn thread_cpu_ns() -> u64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next()?.parse().ok())
-        .unwrap_or(0)
-}
-
-static WALL: WallTime = WallTime;
-
-impl Measurement for CpuTime {
-    type Intermediate = u64;
-    type Value = std::time::Duration;
-    fn start(&self) -> u64 {
-        thread_cpu_ns()
-    }
-    fn end(&self, i: u64) -> std::time::Duration {
-        std::time::Duration::from_nanos(thread_cpu_ns().saturating_sub(i))
-    }
-    fn add(&self, a: &Self::Value, b: &Self::Value) -> Self::Value {
-        *a + *b
-    }
-    fn zero(&self) -> Self::Value {
-        std::time::Duration::ZERO
-    }
-    fn to_f64(&self, v: &Self::Value) -> f64 {
-        v.as_nanos() as f64
-    }
-    fn formatter(&self) -> &dyn ValueFormatter {
-        WALL.formatter()
-    }
-}
 
 type C = Criterion<CpuTime>;
 const HD: SensorSize = SensorSize::new(1280, 720);
@@ -100,8 +68,9 @@ fn bench_synthetic(c: &mut C) {
 }
 
 fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/fixtures/prophesee")
+    fixtures::fixtures()
+        .unwrap_or_default()
+        .join("prophesee")
         .join(name)
 }
 

@@ -3,6 +3,10 @@
 //! with a model of DPT-like cost (py/make_tiny_dpt.py --kind vit; generated on first use
 //! into models/vit_dpt_like.onnx). Set SNOWKEY_BENCH_DEPTH=0 to skip the inference group.
 
+#[path = "common/cputime.rs"]
+mod cputime;
+#[path = "common/fixtures.rs"]
+mod fixtures;
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -44,10 +48,12 @@ fn snow() -> Events {
     e
 }
 
+/// The DSEC fixture's calibration.
 fn calibration() -> CamToCam {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/fixtures/dsec/zurich_synth_00_a/calibration/cam_to_cam.yaml");
-    CamToCam::from_file(&p).expect("fixture calibration")
+    let p = fixtures::fixtures()
+        .expect("fixtures not found: set SNOWKEY_FIXTURES to the shared fixtures folder")
+        .join("dsec/zurich_synth_00_a/calibration/cam_to_cam.yaml");
+    CamToCam::from_file(&p).unwrap_or_else(|e| panic!("fixture calibration: {e}"))
 }
 
 fn frame_side(c: &mut Criterion) {
@@ -111,11 +117,9 @@ fn frame_side(c: &mut Criterion) {
     cpu_time_per_frame(&big, &h, &d, &snow, &params);
 }
 
-/// CPU time of this thread in ns (`/proc/thread-self/schedstat`, first field), which a
-/// loaded machine does not inflate the way it inflates wall-clock time.
+/// CPU time of this thread in ns.
 fn thread_cpu_ns() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    s.split_whitespace().next()?.parse().ok()
+    Some(cputime::thread_cpu().as_nanos() as u64)
 }
 
 fn cpu_time_per_frame(
