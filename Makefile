@@ -83,8 +83,8 @@ bench-dsec: setup
 	$(PY) scripts/dsec_py_bench.py target/dsec_bench/synth_1e7.h5 --window-ms 50
 	$(PY) scripts/dsec_py_bench.py target/dsec_bench/synth_1e7.h5 --window-ms 1000
 
-# Fuzz every decoder for FUZZ_SECONDS each, one at a time (hdf5 without leak detection:
-# libhdf5 itself leaks on some corrupt files; and with impossible allocation sizes failing
+# Fuzz every decoder for FUZZ_SECONDS each, one at a time (hdf5 without leak detection, per
+# input and at exit: libhdf5 itself leaks on some corrupt files; and with impossible allocation sizes failing
 # as they do in production, since libhdf5 then reports an error) (nightly + cargo-fuzz; the fuzz/
 # crate is not part of the main build). Seeds come from the fixtures and synthetic streams.
 FUZZ_SECONDS ?= 60
@@ -93,6 +93,6 @@ fuzz:
 	@command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz
 	scripts/fuzz_seeds.sh
 	for t in $(FUZZ_TARGETS); do \
-	  extra=; asan=; [ $$t = hdf5 ] && extra=-detect_leaks=0 && asan=allocator_may_return_null=1; \
+	  extra=; asan=; [ $$t = hdf5 ] && extra=-detect_leaks=0 && asan=allocator_may_return_null=1:detect_leaks=0; \
 	  ASAN_OPTIONS=$$asan cargo +nightly fuzz run $$t fuzz/corpus/$$t -- -max_total_time=$(FUZZ_SECONDS) -rss_limit_mb=2048 -max_len=65536 $$extra || exit 1; \
 	done
