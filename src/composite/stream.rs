@@ -143,7 +143,9 @@ impl Compositor {
         self.bg_buf.len() + self.track.len()
     }
 
-    /// Append the next batch of placed snow events.
+    /// Append the next batch of placed snow events. On an input error the pieces of the
+    /// batch before the bad one are already held: [`reset`](Self::reset) the compositor
+    /// before using it again.
     pub fn push_snow(&mut self, ev: &Events) -> Result<(), CompositeError> {
         if self.snow_done {
             return Err(CompositeError::AfterFinish { stream: "snow" });
