@@ -6,7 +6,8 @@
 //! the kept snow events before it, by (time, background first). The loops are short and
 //! branch-light, and the block's data stays in cache between them.
 
-use super::presence::{prefetch, prefetch_l2, SnowTrack};
+use super::prefetch::{prefetch, Ahead};
+use super::presence::SnowTrack;
 use super::rules::{ThinningStream, INVERT, KEEP};
 use super::{Composited, Counts, LABEL_BACKGROUND, LABEL_SNOW};
 use crate::events::Events;
@@ -287,16 +288,9 @@ impl PixelState {
             &bg.t[range.clone()],
             &bg.p[range.clone()],
         );
-        // The next block's input, fetched into L2 while this one is decided (one line
-        // per 64 bytes of each column), so its first pass (the input check) does not wait
-        // for memory.
-        let ahead = range.end..(range.end + total).min(bg.len());
-        let (nx, ny, nt, np) = (
-            &bg.x[ahead.clone()],
-            &bg.y[ahead.clone()],
-            &bg.t[ahead.clone()],
-            &bg.p[ahead],
-        );
+        // The next block's input, fetched into L2 while this one is decided, so its first
+        // pass (the input check) does not wait for memory.
+        let ahead = Ahead::of(bg, range.end..range.end + total);
         let mut origin = self.origin.unwrap_or(bt[0]);
         let (ks, kp) = snow;
         let mut b = 0usize;
@@ -307,16 +301,7 @@ impl PixelState {
         let start_of = |j: usize| st.get(j).map_or(i64::MAX, |&t| t.saturating_sub(w));
         let mut next = start_of(apply);
         for i in 0..total {
-            if i % 8 == 0 && i < nt.len() {
-                prefetch_l2(&nt[i]);
-                if i % 32 == 0 {
-                    prefetch_l2(&nx[i]);
-                    prefetch_l2(&ny[i]);
-                    if i % 64 == 0 {
-                        prefetch_l2(&np[i]);
-                    }
-                }
-            }
+            ahead.touch(i);
             let tb = bt[i];
             if tb >= next {
                 if tb - origin > REBASE_AFTER {

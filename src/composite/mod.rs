@@ -7,6 +7,7 @@
 //! - [`composite`]: the in-memory entry point (the same operator fed in one batch).
 
 mod merge;
+mod prefetch;
 pub mod presence;
 pub mod rules;
 pub mod stream;

@@ -7,6 +7,7 @@
 //! interval `[t, t_off]` (when it opens one) is the single interval
 //! `[t - w, max(t + w, t_off)]` ([`event_interval`]): the window contains `t`.
 
+use super::prefetch::{prefetch, Ahead};
 use crate::events::pages::advise_huge;
 use crate::events::{Events, Micros, SensorSize};
 
@@ -84,32 +85,6 @@ pub struct SnowTrack {
     prev: Vec<u32>,
     /// `max(t + w, t_off)`: the occluded interval of the event is `[t - w, end]`.
     pub(crate) end: Vec<i64>,
-}
-
-/// A hint to bring the cache line of `v` in; no effect on results.
-#[inline(always)]
-pub(super) fn prefetch<T>(v: &T) {
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: a prefetch never faults and has no architectural effect.
-    unsafe {
-        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-        _mm_prefetch::<_MM_HINT_T0>(v as *const T as *const i8);
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = v;
-}
-
-/// A hint to bring the cache line of `v` into L2 (for data needed a little later).
-#[inline(always)]
-pub(super) fn prefetch_l2<T>(v: &T) {
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: a prefetch never faults and has no architectural effect.
-    unsafe {
-        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T1};
-        _mm_prefetch::<_MM_HINT_T1>(v as *const T as *const i8);
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = v;
 }
 
 /// Most snow events a [`SnowTrack`] holds at once (ON chains are 32-bit distances).
@@ -216,13 +191,7 @@ impl SnowTrack {
                 .extend(ev.t[a..b].iter().map(|&t| t.saturating_add(w)));
             let end = self.t.len();
             // The next piece, fetched into L2 while this one is paired.
-            let next = b..(b + PIECE).min(n);
-            let (nx, ny, nt, np) = (
-                &ev.x[next.clone()],
-                &ev.y[next.clone()],
-                &ev.t[next.clone()],
-                &ev.p[next],
-            );
+            let next = Ahead::of(ev, b..b + PIECE);
             let mut v = self.pairing();
             for (q, i) in (start..end).enumerate() {
                 // The pixel table (8 bytes per pixel) is larger than L2: ask for the entry
@@ -230,16 +199,7 @@ impl SnowTrack {
                 if i + AHEAD < end {
                     prefetch(&v.pending[v.pixel(i + AHEAD)]);
                 }
-                if q % 8 == 0 && q < nt.len() {
-                    prefetch_l2(&nt[q]);
-                    if q % 32 == 0 {
-                        prefetch_l2(&nx[q]);
-                        prefetch_l2(&ny[q]);
-                        if q % 64 == 0 {
-                            prefetch_l2(&np[q]);
-                        }
-                    }
-                }
+                next.touch(q);
                 v.pair(i);
             }
         }
