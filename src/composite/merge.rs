@@ -313,9 +313,9 @@ impl PixelState {
                     // The end table is larger than L1: fetch the slot of a later interval
                     // now, so its miss overlaps this one.
                     if let (Some(&ax), Some(&ay)) = (sx.get(apply + 8), sy.get(apply + 8)) {
-                        prefetch(
-                            &occ_end[(ay as usize * width + ax as usize).min(occ_end.len() - 1)],
-                        );
+                        if let Some(slot) = occ_end.get(ay as usize * width + ax as usize) {
+                            prefetch(slot);
+                        }
                     }
                     let px = sy[apply] as usize * width + sx[apply] as usize;
                     let slot = &mut occ_end[px];

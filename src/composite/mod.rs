@@ -291,9 +291,8 @@ pub fn composite_into(
     ev.p.reserve(n);
     out.labels.reserve(n);
     if !reused {
-        for c in [&ev.x, &ev.y] {
-            advise_huge(c);
-        }
+        advise_huge(&ev.x);
+        advise_huge(&ev.y);
         advise_huge(&ev.t);
         advise_huge(&ev.p);
         advise_huge(&out.labels);
