@@ -6,6 +6,7 @@ use anyhow::{bail, Context};
 use clap::{Args as ClapArgs, Subcommand};
 use snowkey::io::dsec::{DsecWriteOptions, DsecWriter};
 use snowkey::io::{create_sink, EventSink, Format};
+use snowkey::simulate::snow::{expected_occlusion, Light, Physics, Preset};
 use snowkey::simulate::{simulate_snow, CameraParams, SimError, SnowParams, SnowSummary};
 use snowkey::{Events, Micros, SensorSize};
 use std::io::IsTerminal;
@@ -142,7 +143,116 @@ pub struct SnowArgs {
     #[arg(long, default_value_t = 0.002)]
     pub black_level: f64,
     #[command(flatten)]
+    pub physics: PhysicsArgs,
+    #[command(flatten)]
     pub camera: CameraArgs,
+}
+
+/// Snowfall from physics (docs/simulate.md): a rate and the set-up instead of a flake count.
+#[derive(Debug, Clone, ClapArgs)]
+pub struct PhysicsArgs {
+    /// Snowfall from physics: light, moderate, heavy, blizzard, or a rate in mm/h water
+    /// equivalent. Derives the flakes in view, their sizes, speeds and blur from the set-up.
+    #[arg(long, conflicts_with_all = ["density", "flake_size", "depth", "speed", "speed_jitter", "wind", "gust", "flutter", "blur"])]
+    pub snowfall: Option<String>,
+    /// Mean horizontal wind, m/s (default: the preset's, else 1).
+    #[arg(long, requires = "snowfall")]
+    pub wind_m_s: Option<f64>,
+    /// Gust amplitude, m/s (default: half the wind).
+    #[arg(long, requires = "snowfall")]
+    pub gust_m_s: Option<f64>,
+    /// Lens focal length in pixels (default 0.87 x width: DSEC's event camera).
+    #[arg(long, requires = "snowfall", conflicts_with_all = ["lens_mm", "pixel_pitch_um"])]
+    pub focal_px: Option<f64>,
+    /// Lens focal length, mm (with --pixel-pitch-um).
+    #[arg(long, requires_all = ["snowfall", "pixel_pitch_um"])]
+    pub lens_mm: Option<f64>,
+    /// Sensor pixel pitch, µm (with --lens-mm).
+    #[arg(long, requires_all = ["snowfall", "lens_mm"])]
+    pub pixel_pitch_um: Option<f64>,
+    /// Lens aperture diameter, mm (default 4).
+    #[arg(long, requires = "snowfall", conflicts_with = "f_number")]
+    pub aperture_mm: Option<f64>,
+    /// Lens f-number (with --lens-mm): aperture = lens / f-number.
+    #[arg(long, requires_all = ["snowfall", "lens_mm"])]
+    pub f_number: Option<f64>,
+    /// Distance from the camera to the black screen, m (default 2.5; the lens focuses there).
+    #[arg(long, requires = "snowfall")]
+    pub screen_m: Option<f64>,
+    /// Near limit of the lit volume, m (default 0.25).
+    #[arg(long, requires = "snowfall")]
+    pub near_m: Option<f64>,
+    /// Sideways flutter amplitude, m (default 0.004).
+    #[arg(long, requires = "snowfall")]
+    pub flutter_m: Option<f64>,
+    /// Lighting of the flakes: flood (even) or camera (a lamp at the camera, 1/z^2).
+    #[arg(long, requires = "snowfall")]
+    pub light: Option<String>,
+    /// Exposure of the frames the snow will be composited under, µs: reported with the
+    /// expected occluded-pixel fraction.
+    #[arg(long, default_value_t = 5000)]
+    pub exposure_us: i64,
+}
+
+impl PhysicsArgs {
+    /// The physics, if `--snowfall` is given.
+    pub fn physics(&self) -> anyhow::Result<Option<Physics>> {
+        let Some(s) = &self.snowfall else {
+            return Ok(None);
+        };
+        let mut ph = match s.parse::<Preset>() {
+            Ok(p) => Physics::preset(p),
+            Err(e) => match s.parse::<f64>() {
+                Ok(rate) => Physics {
+                    rate_mm_h: rate,
+                    ..Physics::default()
+                },
+                Err(_) => bail!("--snowfall: {e}"),
+            },
+        };
+        if let Some(w) = self.wind_m_s {
+            ph.wind_m_s = w;
+            ph.gust_m_s = 0.5 * w.abs();
+        }
+        if let Some(g) = self.gust_m_s {
+            ph.gust_m_s = g;
+        }
+        if let Some(f) = self.focal_px {
+            ph.focal_px = f;
+        }
+        if let (Some(mm), Some(um)) = (self.lens_mm, self.pixel_pitch_um) {
+            if !(mm > 0.0 && um > 0.0) {
+                bail!("--lens-mm {mm} / --pixel-pitch-um {um}: both must be > 0");
+            }
+            ph.focal_px = mm * 1000.0 / um;
+        }
+        if let Some(a) = self.aperture_mm {
+            ph.aperture_mm = a;
+        }
+        if let (Some(n), Some(mm)) = (self.f_number, self.lens_mm) {
+            if !(n > 0.0) {
+                bail!("--f-number: invalid value {n}: must be > 0");
+            }
+            ph.aperture_mm = mm / n;
+        }
+        if let Some(v) = self.screen_m {
+            ph.screen_m = v;
+        }
+        if let Some(v) = self.near_m {
+            ph.near_m = v;
+        }
+        if let Some(v) = self.flutter_m {
+            ph.flutter_m = v;
+        }
+        if let Some(l) = &self.light {
+            ph.light = match l.as_str() {
+                "flood" => Light::Flood,
+                "camera" => Light::Camera,
+                _ => bail!("--light: invalid value {l}: expected flood or camera"),
+            };
+        }
+        Ok(Some(ph))
+    }
 }
 
 fn parse_range(s: &str) -> Result<(f64, f64), String> {
@@ -166,8 +276,8 @@ fn ms_to_micros(ms: f64) -> Micros {
 }
 
 impl SnowArgs {
-    pub fn params(&self) -> SnowParams {
-        SnowParams {
+    pub fn params(&self) -> anyhow::Result<SnowParams> {
+        Ok(SnowParams {
             size: SensorSize::new(self.width, self.height),
             duration: ms_to_micros(self.duration_ms),
             start: Micros(self.start_us),
@@ -188,7 +298,8 @@ impl SnowArgs {
             brightness: self.brightness,
             black_level: self.black_level,
             camera: self.camera.params(),
-        }
+            physics: self.physics.physics()?,
+        })
     }
 }
 
@@ -288,8 +399,27 @@ impl Progress {
 }
 
 fn run_snow(args: SnowArgs) -> anyhow::Result<()> {
-    let params = args.params();
+    let params = args.params()?;
     params.validate()?;
+    if let Some(ph) = &params.physics {
+        let eff = params.effective();
+        let occ = expected_occlusion(&params, Micros(args.physics.exposure_us), Micros(500));
+        eprintln!(
+            "simulate snow: {} mm/h: {:.0} flakes/m^3, {:.0} in view ({:.2} m^3 between {} m and {} m, \
+             f = {:.0} px), defocus sigma {:.1} px at the near limit; expected occluded pixels \
+             at a {} µs exposure ~{:.1} %",
+            ph.rate_mm_h,
+            ph.number_density(),
+            eff.density,
+            ph.frustum_m3(params.size.width, params.size.height),
+            ph.near_m,
+            ph.screen_m,
+            ph.focal(params.size.width),
+            eff.blur,
+            args.physics.exposure_us,
+            occ * 100.0,
+        );
+    }
     let format = out_format(&args.out, args.format)?;
     let mut sink = open_sink(&args.out, format, &params)?;
     let mut progress = Progress::new(&params);
@@ -344,7 +474,7 @@ mod tests {
         let SimCommand::Snow(a) = w.cmd else {
             panic!("not snow")
         };
-        assert_eq!(a.params(), SnowParams::default());
+        assert_eq!(a.params().unwrap(), SnowParams::default());
     }
 
     #[test]

@@ -95,6 +95,9 @@ pub struct SnowMeta {
     pub scale: f64,
     pub translate_px: [f64; 2],
     pub clip: String,
+    /// Snowfall rate of a simulated clip by physics, mm/h water equivalent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub snowfall_mm_h: Option<f64>,
     /// The whole drawn augmentation as `augment` applies it: speed, flip and per layer
     /// the offset into the clip and the jitter (rotation in radians).
     #[serde(default, skip_serializing_if = "Option::is_none")]

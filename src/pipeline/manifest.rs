@@ -23,6 +23,9 @@ pub struct Manifest {
     pub sequences: Vec<SequenceEntry>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub failures: Vec<FailureEntry>,
+    /// The recipe's `[report] bands`, for `snowkey stats` (stats::bands).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub report_bands: Vec<crate::stats::bands::Band>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -327,6 +327,15 @@ pub fn generate(
         samples: Vec::new(),
         sequences: Vec::new(),
         failures: Vec::new(),
+        report_bands: recipe
+            .report_bands
+            .iter()
+            .map(|b| crate::stats::bands::Band {
+                name: b.name.clone(),
+                lo_pct: b.min_pct,
+                hi_pct: b.max_pct,
+            })
+            .collect(),
     };
     let (mut generated, mut skipped) = (0, 0);
     for o in outcomes {

@@ -300,6 +300,10 @@ impl SampleJob<'_> {
                 scale: j0[1],
                 translate_px: [j0[2], j0[3]],
                 clip: self.seq.snow.name.clone(),
+                snowfall_mm_h: self
+                    .sources
+                    .clip_physics(&self.seq.snow)
+                    .map(|p| p.rate_mm_h),
                 augment: Some(r.snow_augment.clone()),
             },
             lighting: d.lighting.clone(),

@@ -232,6 +232,31 @@ impl<'a> Sources<'a> {
         r.clone().map_err(PipelineError::Stage)
     }
 
+    /// The snowfall of a simulated clip by physics: the set-up with the rate and wind
+    /// drawn once per clip from the clip's own stream; none for other clips.
+    pub fn clip_physics(&self, clip: &SnowClip) -> Option<crate::simulate::snow::Physics> {
+        let (ClipKind::Simulated { .. }, SnowSource::Simulated(cfg)) =
+            (&clip.kind, &self.recipe.snow)
+        else {
+            return None;
+        };
+        let ph = cfg.physics.as_ref()?;
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed::derive(
+            self.recipe.seed,
+            &clip.name,
+            seed::SEQUENCE_LEVEL,
+            "snowfall_rate",
+        ));
+        let rate_mm_h = ph.rate_mm_h.sample(&mut rng);
+        let wind_m_s = ph.wind_m_s.sample(&mut rng);
+        Some(crate::simulate::snow::Physics {
+            rate_mm_h,
+            wind_m_s,
+            gust_m_s: 0.5 * wind_m_s.abs(),
+            ..ph.base
+        })
+    }
+
     fn load_clip(&self, clip: &SnowClip) -> Result<ClipEvents, PipelineError> {
         match (&clip.kind, &self.recipe.snow) {
             (ClipKind::Simulated { .. }, SnowSource::Simulated(cfg)) => {
@@ -246,6 +271,8 @@ impl<'a> Sources<'a> {
                     ),
                     density: cfg.flakes,
                     speed: cfg.fall_speed_px_s,
+                    black_level: cfg.black_level,
+                    physics: self.clip_physics(clip),
                     ..Default::default()
                 };
                 p.camera.contrast_on = cfg.contrast as f32;

@@ -11,6 +11,7 @@ pub mod inputs;
 pub mod raw;
 mod resolve;
 pub mod seed;
+mod snow;
 mod span;
 
 pub use dist::Dist;
@@ -75,6 +76,16 @@ pub struct Recipe {
     pub composite: CompositeCfg,
     pub layout: Layout,
     pub depth: DepthCfg,
+    /// `[report] bands`: reference bands of occluded pixels for the stats report.
+    pub report_bands: Vec<ReportBand>,
+}
+
+/// A reference band of the occluded-pixel percentage (`[report] bands`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReportBand {
+    pub name: String,
+    pub min_pct: f64,
+    pub max_pct: f64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -160,6 +171,19 @@ pub struct SnowSimCfg {
     /// Fall speed at depth 1, px/s.
     pub fall_speed_px_s: f64,
     pub contrast: f64,
+    /// Intensity of the black screen.
+    pub black_level: f64,
+    /// Snowfall from physics (then `flakes` and `fall_speed_px_s` are not used).
+    pub physics: Option<SnowPhysicsCfg>,
+}
+
+/// `[snow.simulator]` by snowfall: the set-up, and the rate and wind drawn per clip.
+#[derive(Debug, Clone, Serialize)]
+pub struct SnowPhysicsCfg {
+    /// The set-up (and the preset's rate and wind when no distribution is given).
+    pub base: crate::simulate::snow::Physics,
+    pub rate_mm_h: Dist<f64>,
+    pub wind_m_s: Dist<f64>,
 }
 
 #[derive(Debug, Clone, Serialize)]

@@ -32,6 +32,23 @@ pub struct RawRecipe {
     pub output: RawOutput,
     #[serde(default)]
     pub depth: Option<S<RawDepth>>,
+    #[serde(default)]
+    pub report: Option<S<RawReport>>,
+}
+
+/// `[report]`: reference bands of the occluded-pixel percentage shown in the stats report.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawReport {
+    pub bands: Vec<S<RawBand>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawBand {
+    pub name: S<String>,
+    pub min_pct: S<f64>,
+    pub max_pct: S<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -108,6 +125,21 @@ pub struct RawSnowSim {
     pub fall_speed_px_s: Option<S<f64>>,
     /// Contrast threshold of the simulated camera (log intensity).
     pub contrast: Option<S<f64>>,
+    /// Snowfall from physics: a preset name (light, moderate, heavy, blizzard).
+    pub snowfall: Option<S<String>>,
+    /// Snowfall rate, mm/h water equivalent, drawn per clip.
+    pub snowfall_mm_h: Option<S<Dist<f64>>>,
+    /// Mean horizontal wind, m/s, drawn per clip.
+    pub wind_m_s: Option<S<Dist<f64>>>,
+    /// Set-up: lens focal length (px), aperture (mm), screen and near distances (m).
+    pub focal_px: Option<S<f64>>,
+    pub aperture_mm: Option<S<f64>>,
+    pub screen_m: Option<S<f64>>,
+    pub near_m: Option<S<f64>>,
+    /// Intensity of the black screen relative to a lit flake, in [0, 1).
+    pub black_level: Option<S<f64>>,
+    /// How the flakes are lit: "flood" or "camera".
+    pub light: Option<S<String>>,
 }
 
 #[derive(Debug, Default, Deserialize)]

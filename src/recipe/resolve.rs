@@ -31,7 +31,7 @@ pub(super) struct Cx<'a> {
     pub text: &'a str,
 }
 
-type R<T> = Result<T, RecipeError>;
+pub(super) type R<T> = Result<T, RecipeError>;
 
 impl Cx<'_> {
     fn syntax(&self, e: &toml::de::Error) -> RecipeError {
@@ -144,6 +144,7 @@ impl Cx<'_> {
             composite: self.composite(&raw.composite)?,
             layout: self.layout(&raw.output)?,
             depth: self.depth(raw.depth.as_ref(), &raw.background)?,
+            report_bands: self.report_bands(raw.report.as_ref())?,
         })
     }
 
@@ -166,7 +167,13 @@ impl Cx<'_> {
         Ok(raw.splits.get_ref().keys().cloned().collect())
     }
 
-    fn known_split(&self, split: &str, span: Range<usize>, key: &str, names: &[String]) -> R<()> {
+    pub(super) fn known_split(
+        &self,
+        split: &str,
+        span: Range<usize>,
+        key: &str,
+        names: &[String],
+    ) -> R<()> {
         if names.iter().any(|n| n == split) {
             Ok(())
         } else {
@@ -257,7 +264,7 @@ impl Cx<'_> {
         }
     }
 
-    fn positive(&self, v: &Option<S<f64>>, key: &str, default: f64) -> R<f64> {
+    pub(super) fn positive(&self, v: &Option<S<f64>>, key: &str, default: f64) -> R<f64> {
         match v {
             None => Ok(default),
             Some(s) if s.get_ref().is_finite() && *s.get_ref() > 0.0 => Ok(*s.get_ref()),
@@ -507,48 +514,6 @@ impl Cx<'_> {
         })
     }
 
-    fn snow_sim(
-        &self,
-        sim: &S<RawSnowSim>,
-        splits: &[String],
-        out: &mut BTreeMap<String, Vec<SnowClip>>,
-    ) -> R<SnowSimCfg> {
-        let s = sim.get_ref();
-        for (split, n) in s.clips.get_ref() {
-            self.known_split(split, n.span(), "snow.simulator.clips", splits)?;
-            let n = self.count(n, &format!("snow.simulator.clips.{split}"), 1)?;
-            for i in 0..n {
-                out.entry(split.clone()).or_default().push(SnowClip {
-                    name: format!("snowsim_{split}_{i:02}"),
-                    kind: ClipKind::Simulated { index: i },
-                });
-            }
-        }
-        let dim = |v: &Option<S<i64>>, key: &str, d: u16| -> R<u16> {
-            match v {
-                None => Ok(d),
-                Some(x) => Ok(self.count(x, key, 1)?.min(u16::MAX as u32) as u16),
-            }
-        };
-        Ok(SnowSimCfg {
-            size: SensorSize::new(
-                dim(&s.width, "snow.simulator.width", 1280)?,
-                dim(&s.height, "snow.simulator.height", 720)?,
-            ),
-            duration: Micros::from_ms(match &s.duration_ms {
-                Some(d) => self.count(d, "snow.simulator.duration_ms", 1)? as i64,
-                None => 2000,
-            }),
-            flakes: self.positive(&s.flakes, "snow.simulator.flakes", 150.0)?,
-            fall_speed_px_s: self.positive(
-                &s.fall_speed_px_s,
-                "snow.simulator.fall_speed_px_s",
-                450.0,
-            )?,
-            contrast: self.positive(&s.contrast, "snow.simulator.contrast", 0.2)?,
-        })
-    }
-
     fn sampling(&self, s: &RawSampling) -> R<Sampling> {
         let frame_stride = match &s.frame_stride {
             Some(v) => self.count(v, "sampling.frame_stride", 1)?,
@@ -595,7 +560,7 @@ impl Cx<'_> {
         })
     }
 
-    fn dist<T: DistValue>(
+    pub(super) fn dist<T: DistValue>(
         &self,
         d: &Option<S<Dist<T>>>,
         key: &str,

@@ -6,12 +6,14 @@
 //! Every parameter and its default is documented in docs/simulate.md.
 
 pub mod flakes;
+pub mod physics;
 pub mod render;
 
 use super::camera::{CameraParams, EventCamera};
 use super::{sub_seed, SimError};
 use crate::events::{Events, Micros, SensorSize};
 use flakes::{Flake, Gusts};
+pub use physics::{Light, Physics, Preset};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -60,6 +62,11 @@ pub struct SnowParams {
     pub black_level: f64,
     /// The event-camera model.
     pub camera: CameraParams,
+    /// Snowfall from physics (`--snowfall`): when set, the flake population (number in
+    /// view, sizes, distances, fall speeds, wind, flutter and defocus) is derived from the
+    /// rate and the set-up, and `density`, `flake_size`, `depth`, `speed`, `speed_jitter`,
+    /// `wind`, `gust`, `flutter` and `blur` are not used ([`SnowParams::effective`]).
+    pub physics: Option<Physics>,
 }
 
 impl Default for SnowParams {
@@ -85,6 +92,7 @@ impl Default for SnowParams {
             brightness: (0.5, 1.0),
             black_level: 0.002,
             camera: CameraParams::default(),
+            physics: None,
         }
     }
 }
@@ -109,6 +117,28 @@ fn range_str(r: (f64, f64)) -> String {
 impl SnowParams {
     /// Check every value; errors name the CLI flag.
     pub fn validate(&self) -> Result<(), SimError> {
+        if let Some(ph) = &self.physics {
+            ph.validate()?;
+            let n = ph.flakes_in_view(self.size.width, self.size.height);
+            check(
+                n <= 1e6,
+                "--snowfall",
+                format!("{} mm/h", ph.rate_mm_h),
+                &format!("gives {n:.0} flakes in view, at most 1e6 (lower the rate or --screen-m)"),
+            )?;
+            let b = ph.blur_near_px(self.size.width);
+            check(
+                b <= 100.0,
+                "--aperture-mm",
+                ph.aperture_mm,
+                &format!("gives a defocus blur of {b:.0} px at --near-m, at most 100"),
+            )?;
+            let eff = self.effective();
+            eff.validate_timing()?;
+            eff.validate_flakes()?;
+            eff.validate_motion()?;
+            return eff.camera.validate();
+        }
         self.validate_timing()?;
         self.validate_flakes()?;
         self.validate_motion()?;
@@ -219,6 +249,65 @@ impl SnowParams {
     }
 }
 
+impl SnowParams {
+    /// The parameters the simulator runs with: these, or with [`SnowParams::physics`] set,
+    /// the flake population derived from it (the lens focal length `f` in pixels turns
+    /// metres at 1 m into pixels: sizes, speeds, wind and flutter are given "at depth 1",
+    /// i.e. at 1 m, and the depth range is the lit volume in metres).
+    pub fn effective(&self) -> SnowParams {
+        let Some(ph) = &self.physics else {
+            return self.clone();
+        };
+        let (w, h) = (self.size.width, self.size.height);
+        let f = ph.focal(w);
+        SnowParams {
+            density: ph.flakes_in_view(w, h),
+            depth: (ph.near_m, ph.screen_m),
+            // Fall speed at 1 m of a flake falling at 1 m/s; each flake scales it by its own
+            // speed in m/s (flakes::draw_flake).
+            speed: f,
+            speed_jitter: ph.speed_scatter,
+            wind: f * ph.wind_m_s,
+            gust: f * ph.gust_m_s,
+            flutter: f * ph.flutter_m,
+            blur: ph.blur_near_px(w),
+            ..self.clone()
+        }
+    }
+}
+
+/// The expected occluded-pixel fraction of a frame with exposure `exposure` (presence rule
+/// of spec/compositing.md §4 with overlap window `overlap`), estimated from the flake
+/// population without simulating: each flake in view occludes a streak as wide as the part
+/// of its blob that crosses one contrast threshold against the screen, `2 sigma
+/// sqrt(2 ln(peak / theta))` with `theta = (black + eps) (e^C - 1)`, and as long as that
+/// width plus its image speed times `exposure + 2 overlap`; streaks overlap at random, so
+/// the fraction is `1 - exp(-sum of areas / sensor area)`. Deterministic (fixed sample of
+/// 8192 flakes drawn from the seed).
+pub fn expected_occlusion(params: &SnowParams, exposure: Micros, overlap: Micros) -> f64 {
+    let p = params.effective();
+    let mut rng = ChaCha8Rng::seed_from_u64(sub_seed(p.seed, &["snow", "estimate"]));
+    let c = p.camera.contrast_on.min(p.camera.contrast_off) as f64;
+    let theta = (p.black_level + p.camera.log_eps as f64) * (c.exp() - 1.0);
+    let span = (exposure.0 + 2 * overlap.0).max(0) as f64 * 1e-6;
+    let m = 8192;
+    let mut area = 0.0;
+    for _ in 0..m {
+        let fl = flakes::draw_flake(&mut rng, &p, false);
+        let s = render::sigma(&fl, &p);
+        let r = fl.radius_px();
+        let peak = (fl.brightness * (r * r / 2.0) / (s * s)).min(1.0);
+        if peak <= theta {
+            continue;
+        }
+        let width = (2.0 * s * (2.0 * (peak / theta).ln()).sqrt()).max(1.0);
+        let (vx, vy) = flakes::velocity(&fl, p.wind);
+        area += width * (width + vx.hypot(vy) * span);
+    }
+    let pixels = p.size.pixels() as f64;
+    1.0 - (-(area / m as f64) * p.density / pixels).exp()
+}
+
 /// What a run produced.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct SnowSummary {
@@ -238,7 +327,8 @@ pub fn simulate_snow(
     sink: &mut dyn FnMut(Events) -> Result<(), SimError>,
 ) -> Result<SnowSummary, SimError> {
     params.validate()?;
-    let mut sim = Sim::new(params)?;
+    let eff = params.effective();
+    let mut sim = Sim::new(&eff)?;
     let mut summary = SnowSummary {
         duration: params.duration,
         ..SnowSummary::default()
@@ -327,7 +417,7 @@ impl<'a> Sim<'a> {
             let dt = (t.0 - prev.0) as f64 * 1e-6;
             let wind = self.wind_at(t_s);
             for f in self.flakes.iter_mut() {
-                let (vx, vy) = flakes::velocity(f, self.p, wind);
+                let (vx, vy) = flakes::velocity(f, wind);
                 f.x += vx * dt;
                 f.y += vy * dt;
                 if flakes::has_left(f, self.p) {

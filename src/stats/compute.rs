@@ -21,7 +21,7 @@ pub const HIST_BINS: usize = 50;
 pub const DEFAULT_WINDOW_US: i64 = 10_000;
 
 /// Statistics of one sample, all read from its files.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
 pub struct SampleStats {
     pub split: String,
     pub sequence: String,
@@ -65,6 +65,9 @@ pub struct DatasetStats {
     pub histogram_edges_pct: Vec<f64>,
     pub overall: Summary,
     pub splits: BTreeMap<String, Summary>,
+    /// The occluded-pixel percentage against reference bands: the paper's 13-22 %, then
+    /// the recipe's `[report] bands` (recorded in `manifest.json`).
+    pub occluded_bands: Vec<super::bands::BandStats>,
     pub samples: Vec<SampleStats>,
     /// The files each sample was read from (same order as `samples`).
     #[serde(skip)]
@@ -108,6 +111,8 @@ pub fn compute_index(
         splits.insert(split, summarise(&sel));
     }
     let all: Vec<&SampleStats> = samples.iter().collect();
+    let bands = super::bands::dataset_bands(&index.root);
+    let occluded_bands = super::bands::band_stats(&bands, &samples);
     Ok(DatasetStats {
         dataset: index.root.clone(),
         layout: index.layout,
@@ -118,6 +123,7 @@ pub fn compute_index(
             .collect(),
         overall: summarise(&all),
         splits,
+        occluded_bands,
         samples,
         files: index.samples.clone(),
     })

@@ -5,6 +5,7 @@
 //! `stats.json`, `samples.csv`, `summary.csv`, `plots/*.png`, `contact_sheet.png`,
 //! `report.md` and a self-contained `report.html` into a folder (atomically).
 
+pub mod bands;
 pub mod compute;
 pub mod h5events;
 pub mod layout;

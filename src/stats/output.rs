@@ -275,6 +275,17 @@ pub fn make_plots(stats: &DatasetStats) -> Result<Vec<Plot>, StatsError> {
             "occluded pixels (%)",
             &stats.histogram_edges_pct,
             &hist,
+            &stats
+                .occluded_bands
+                .iter()
+                .map(|b| {
+                    (
+                        format!("{} {}–{} %", b.band.name, b.band.lo_pct, b.band.hi_pct),
+                        b.band.lo_pct,
+                        b.band.hi_pct,
+                    )
+                })
+                .collect::<Vec<_>>(),
         )?,
     )?];
     let src = [
@@ -332,6 +343,7 @@ pub fn make_plots(stats: &DatasetStats) -> Result<Vec<Plot>, StatsError> {
             "snow / background events",
             &edges,
             &rh,
+            &[],
         )?,
     )?);
     let haze = per_split(stats, |s| s.haze_a.zip(s.haze_beta));

@@ -126,13 +126,15 @@ pub fn bars(
     })
 }
 
-/// Histogram from precomputed counts over `edges` (one series per split).
+/// Histogram from precomputed counts over `edges` (one series per split), with reference
+/// bands `(label, lo, hi)` shaded behind the bars.
 pub fn histogram(
     name: &str,
     title: &str,
     x_label: &str,
     edges: &[f64],
     series: &[(String, Vec<u64>)],
+    bands: &[(String, f64, f64)],
 ) -> Result<RgbImage, StatsError> {
     let (lo, hi) = (
         edges.first().copied().unwrap_or(0.0),
@@ -160,6 +162,24 @@ pub fn histogram(
             .y_desc("samples")
             .draw()
             .map_err(s)?;
+        const BAND: [RGBColor; 3] = [
+            RGBColor(120, 200, 120),
+            RGBColor(230, 180, 90),
+            RGBColor(160, 160, 230),
+        ];
+        for (j, (label, b0, b1)) in bands.iter().enumerate() {
+            let c = BAND[j % BAND.len()];
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(b0.max(lo), 0.0), (b1.min(hi), ymax)],
+                    c.mix(0.25).filled(),
+                )))
+                .map_err(s)?
+                .label(label.clone())
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 10, y + 5)], c.mix(0.4).filled())
+                });
+        }
         for (j, (label, counts)) in series.iter().enumerate() {
             let c = COLORS[j % COLORS.len()];
             chart

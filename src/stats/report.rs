@@ -98,6 +98,10 @@ pub fn markdown(stats: &DatasetStats, plots: &[Plot], contact_sheet: bool) -> St
     for r in table_rows(stats) {
         md.push_str(&format!("| {} |\n", r.join(" | ")));
     }
+    md.push_str("\n## Occluded pixels against reference bands\n\n");
+    for b in &stats.occluded_bands {
+        md.push_str(&format!("- {}\n", super::bands::describe(b)));
+    }
     md.push_str("\n## Plots\n\n");
     for p in plots {
         md.push_str(&format!(
@@ -138,7 +142,11 @@ pub fn html(stats: &DatasetStats, plots: &[Plot], contact_sheet: Option<&[u8]>) 
         }
         h.push_str("</tr>\n");
     }
-    h.push_str("</table>\n<h2>Plots</h2>\n");
+    h.push_str("</table>\n<h2>Occluded pixels against reference bands</h2>\n<ul>\n");
+    for b in &stats.occluded_bands {
+        h.push_str(&format!("<li>{}</li>\n", esc(&super::bands::describe(b))));
+    }
+    h.push_str("</ul>\n<h2>Plots</h2>\n");
     for p in plots {
         h.push_str(&format!(
             "<h3>{}</h3>\n<img alt=\"{}\" src=\"{}\">\n",

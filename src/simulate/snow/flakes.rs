@@ -20,8 +20,8 @@ pub struct Flake {
     pub radius: f64,
     /// Peak brightness in [0, 1].
     pub brightness: f64,
-    /// Multiplier of the fall speed.
-    pub speed_factor: f64,
+    /// Fall speed at depth 1, px/s (`speed * jitter`, or from the flake's size).
+    pub fall: f64,
     pub flutter_freq_hz: f64,
     pub flutter_phase: f64,
 }
@@ -75,8 +75,8 @@ impl Gusts {
 }
 
 /// Horizontal and vertical velocity (px/s) of a flake given the current wind (px/s).
-pub fn velocity(f: &Flake, p: &SnowParams, wind: f64) -> (f64, f64) {
-    (wind / f.depth, p.speed * f.speed_factor / f.depth)
+pub fn velocity(f: &Flake, wind: f64) -> (f64, f64) {
+    (wind / f.depth, f.fall / f.depth)
 }
 
 /// How far outside the frame a flake's footprint reaches, pixels.
@@ -89,7 +89,13 @@ pub fn extent(f: &Flake, p: &SnowParams) -> f64 {
 /// (`entering`) is drawn in proportion to its speed (log-uniform depth, speed factor
 /// weighted by itself), since faster flakes cross the view sooner: so the mixture in view
 /// stays the same over the whole recording.
+///
+/// With [`SnowParams::physics`], sizes, distances and speeds follow the snowfall instead
+/// ([`draw_physical`]).
 pub fn draw_flake(rng: &mut ChaCha8Rng, p: &SnowParams, entering: bool) -> Flake {
+    if let Some(ph) = &p.physics {
+        return draw_physical(rng, p, ph, entering);
+    }
     let (r0, r1) = p.flake_size;
     // Log-uniform radius: many small flakes, few large ones.
     let radius = if r1 > r0 {
@@ -126,7 +132,64 @@ pub fn draw_flake(rng: &mut ChaCha8Rng, p: &SnowParams, entering: bool) -> Flake
         depth,
         radius,
         brightness,
-        speed_factor,
+        fall: p.speed * speed_factor,
+        flutter_freq_hz: p.flutter_hz * rng.random_range(0.6..1.4),
+        flutter_phase: rng.random_range(0.0..std::f64::consts::TAU),
+    }
+}
+
+/// A flake of a physical snowfall (`p` are the effective parameters, `ph` the physics):
+/// melted diameter from Gunn & Marshall, size and fall speed from Locatelli & Hobbs
+/// (scattered by `1 ± speed_scatter`), distance uniform in the viewing volume. A flake that
+/// enters is drawn in proportion to its image speed (`v / z`): distance `∝ z`, diameter
+/// weighted by its fall speed, scatter weighted by itself.
+pub fn draw_physical(
+    rng: &mut ChaCha8Rng,
+    p: &SnowParams,
+    ph: &super::Physics,
+    entering: bool,
+) -> Flake {
+    use super::physics::{fall_speed_m_s, flake_diameter_mm, DM_MAX_MM};
+    let f = ph.focal(p.size.width);
+    let v_max = fall_speed_m_s(flake_diameter_mm(DM_MAX_MM));
+    let (d_mm, v) = loop {
+        let d = flake_diameter_mm(ph.draw_melted(rng));
+        let v = fall_speed_m_s(d);
+        if !entering || rng.random::<f64>() * v_max < v {
+            break (d, v);
+        }
+    };
+    let depth = ph.draw_distance(rng, entering);
+    let j = ph.speed_scatter;
+    let scatter = if j > 0.0 {
+        loop {
+            let s = rng.random_range(1.0 - j..1.0 + j);
+            if !entering || rng.random::<f64>() * (1.0 + j) < s {
+                break s;
+            }
+        }
+    } else {
+        1.0
+    };
+    let (b0, b1) = p.brightness;
+    let albedo = if b1 > b0 {
+        rng.random_range(b0..b1)
+    } else {
+        b0
+    };
+    let light = match ph.light {
+        super::Light::Flood => 1.0,
+        super::Light::Camera => (ph.near_m / depth).powi(2),
+    };
+    Flake {
+        x: 0.0,
+        y: 0.0,
+        depth,
+        // f D / z across: radius f D / 2 at 1 m (D in mm).
+        radius: f * d_mm * 1e-3 / 2.0,
+        brightness: albedo * light,
+        // f v / z px/s: f v at 1 m.
+        fall: f * v * scatter,
         flutter_freq_hz: p.flutter_hz * rng.random_range(0.6..1.4),
         flutter_phase: rng.random_range(0.0..std::f64::consts::TAU),
     }
@@ -144,7 +207,7 @@ pub fn place_anywhere(rng: &mut ChaCha8Rng, f: &mut Flake, p: &SnowParams) {
 pub fn place_entering(rng: &mut ChaCha8Rng, f: &mut Flake, p: &SnowParams, wind: f64) {
     let e = extent(f, p);
     let (w, h) = (p.size.width as f64, p.size.height as f64);
-    let (vx, vy) = velocity(f, p, wind);
+    let (vx, vy) = velocity(f, wind);
     let top_flux = w * vy.abs();
     let side_flux = h * vx.abs();
     let u = rng.random::<f64>() * (top_flux + side_flux);
