@@ -22,10 +22,15 @@ fn snowkey() -> Command {
 /// A tempdir holding `dsec-snow.toml` next to DSEC/{train,test}/<seq> symlinks to the
 /// fixture, snow recordings linked to a Prophesee fixture and a model file.
 fn fake_dsec_tree() -> tempfile::TempDir {
+    fake_dsec_tree_for("dsec-snow.toml")
+}
+
+/// The same for any recipe of `recipes/` over DSEC backgrounds.
+fn fake_dsec_tree_for(name: &str) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
-    let text = std::fs::read_to_string(repo().join("recipes/dsec-snow.toml")).unwrap();
-    std::fs::write(dir.path().join("dsec-snow.toml"), &text).unwrap();
-    let r = snowkey::recipe::parse_str(&text, &dir.path().join("dsec-snow.toml")).unwrap();
+    let text = std::fs::read_to_string(repo().join("recipes").join(name)).unwrap();
+    std::fs::write(dir.path().join(name), &text).unwrap();
+    let r = snowkey::recipe::parse_str(&text, &dir.path().join(name)).unwrap();
     let raw = repo()
         .join(std::env::var("SNOWKEY_FIXTURES").unwrap_or_else(|_| "../shared/fixtures".into()))
         .join("prophesee/evk3_gen41_evt3.raw");
@@ -89,11 +94,18 @@ fn every_recipe_in_recipes_validates() {
             );
             // 53 sequences x 5 files + 6 snow clips + the model
             assert!(v["input_files"].as_u64().unwrap() > 53 * 5 + 6);
+        } else if name.starts_with("dsec-snow") {
+            let tree = fake_dsec_tree_for(&name);
+            snowkey()
+                .arg("validate")
+                .arg(tree.path().join(&name))
+                .assert()
+                .success();
         } else {
             snowkey().arg("validate").arg(&p).assert().success();
         }
     }
-    assert!(n >= 2, "recipes/ must hold demo.toml and dsec-snow.toml");
+    assert!(n >= 3, "recipes/ must hold demo.toml, dsec-snow.toml and dsec-snow-simulated.toml");
 }
 
 fn demo_text() -> String {

@@ -1,7 +1,10 @@
-//! Regenerates docs/img/snow_xyt.png (`cargo test --release --test simulate_plot -- --ignored`)
-//! and, in the normal test run, checks that the plot can be drawn.
+//! Regenerates docs/img/snow_xyt.png, docs/img/snow_xyt_physics.png (the demo's snowfall
+//! from physics) and docs/img/snow_contact_sheet.png (the demo's contact sheet)
+//! (`cargo test --release --test simulate_plot -- --ignored`) and, in the normal test run,
+//! checks that the plot can be drawn.
 
 use plotters::prelude::*;
+use snowkey::simulate::snow::Physics;
 use snowkey::simulate::{simulate_snow_to_events, SnowParams};
 use snowkey::{Events, Micros};
 
@@ -36,7 +39,8 @@ fn draw(e: &Events, p: &SnowParams, rgb: &mut [u8]) -> Result<(), Box<dyn std::e
         };
         Pixel::new((e.x[i] as i32, e.y[i] as i32), col)
     }))?;
-    let (x0, y0, cw) = (500u16, 250u16, 200u16);
+    let cw = 200u16;
+    let (x0, y0) = (p.size.width / 2 - cw / 2, p.size.height / 2 - cw / 2);
     let mut c3 = ChartBuilder::on(&right)
         .caption(
             "x-y-t of a 200 x 200 crop (up: y, right axis: t 0-60 ms)",
@@ -61,11 +65,33 @@ fn draw(e: &Events, p: &SnowParams, rgb: &mut [u8]) -> Result<(), Box<dyn std::e
     Ok(())
 }
 
+/// The demo's snowfall (recipes/demo.toml): VGA, 1.2 mm/h, screen at 1.5 m.
+fn demo_snow() -> SnowParams {
+    SnowParams {
+        size: snowkey::SensorSize::new(640, 480),
+        duration: Micros(60_000),
+        black_level: 0.01,
+        physics: Some(Physics {
+            rate_mm_h: 1.2,
+            wind_m_s: 0.8,
+            gust_m_s: 0.4,
+            screen_m: 1.5,
+            near_m: 0.25,
+            aperture_mm: 4.0,
+            ..Physics::default()
+        }),
+        ..SnowParams::default()
+    }
+}
+
 fn plot() -> (Vec<u8>, usize) {
-    let p = SnowParams {
+    plot_of(SnowParams {
         duration: Micros(60_000),
         ..SnowParams::default()
-    };
+    })
+}
+
+fn plot_of(p: SnowParams) -> (Vec<u8>, usize) {
     let e = simulate_snow_to_events(&p).unwrap();
     let mut rgb = vec![0u8; (W * H * 3) as usize];
     draw(&e, &p, &mut rgb).unwrap();
@@ -84,14 +110,34 @@ fn the_plot_draws_events() {
 }
 
 #[test]
-#[ignore = "writes docs/img/snow_xyt.png"]
+#[ignore = "writes docs/img/snow_xyt.png and docs/img/snow_xyt_physics.png"]
 fn write_docs_plot() {
-    let (rgb, _) = plot();
-    let img = image::RgbImage::from_raw(W, H, rgb).unwrap();
-    std::fs::create_dir_all(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/img")).unwrap();
-    img.save(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/docs/img/snow_xyt.png"
-    ))
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/img");
+    std::fs::create_dir_all(dir).unwrap();
+    for (name, (rgb, _)) in [
+        ("snow_xyt.png", plot()),
+        ("snow_xyt_physics.png", plot_of(demo_snow())),
+    ] {
+        let img = image::RgbImage::from_raw(W, H, rgb).unwrap();
+        img.save(format!("{dir}/{name}")).unwrap();
+    }
+}
+
+#[test]
+#[ignore = "generates the demo (minutes) and copies its contact sheet to docs/img"]
+fn write_docs_contact_sheet() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let out = tempfile::tempdir().unwrap();
+    let st = std::process::Command::new(env!("CARGO_BIN_EXE_snowkey"))
+        .args(["generate", &format!("{root}/recipes/demo.toml"), "--out"])
+        .arg(out.path())
+        .args(["--jobs", "2"])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    std::fs::copy(
+        out.path().join("stats/contact_sheet.png"),
+        format!("{root}/docs/img/snow_contact_sheet.png"),
+    )
     .unwrap();
 }

@@ -209,3 +209,51 @@ fn bad_physics_names_the_flag() {
     })
     .starts_with("--aperture-mm: invalid value 150"));
 }
+
+/// The demo's test split alone (the same snowfall, augmentation and exposures as
+/// `recipes/demo.toml`): its occluded pixels sit in the paper's 13-22 % band, as the stats
+/// report states it.
+#[test]
+fn demo_test_split_occlusion_is_in_the_papers_band() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("recipes/demo.toml")).unwrap();
+    let start = text.find("[splits.train]").unwrap();
+    let end = text.find("[splits.test]").unwrap();
+    let reduced = format!("{}{}", &text[..start], &text[end..])
+        .replace("scenes = { train = 2, test = 1 }", "scenes = { test = 1 }")
+        .replace("clips = { train = 3, test = 2 }", "clips = { test = 2 }");
+    assert_ne!(reduced, text);
+    let dir = tempfile::tempdir().unwrap();
+    let recipe = dir.path().join("demo_test.toml");
+    std::fs::write(&recipe, reduced).unwrap();
+    let out = dir.path().join("out");
+    let st = std::process::Command::new(env!("CARGO_BIN_EXE_snowkey"))
+        .arg("generate")
+        .arg(&recipe)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let stats: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("stats/stats.json")).unwrap()).unwrap();
+    let band = &stats["occluded_bands"][0];
+    assert_eq!(band["name"], "DSEC-Snow (paper)");
+    let median = band["overall"]["median_pct"].as_f64().unwrap();
+    assert!((13.0..=22.0).contains(&median), "median {median} %");
+    assert_eq!(band["overall"]["samples"], 4);
+    // Every sample records the snowfall its clip was simulated with.
+    let mut metas = 0;
+    for seq in std::fs::read_dir(out.join("test")).unwrap() {
+        for e in std::fs::read_dir(seq.unwrap().path().join("meta")).unwrap() {
+            let m: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(e.unwrap().path()).unwrap()).unwrap();
+            let r = m["snow"]["snowfall_mm_h"].as_f64().unwrap();
+            assert!((0.3..=3.0).contains(&r), "{r}");
+            metas += 1;
+        }
+    }
+    assert_eq!(metas, 4);
+    let report = std::fs::read_to_string(out.join("stats/report.md")).unwrap();
+    assert!(report.contains("DSEC-Snow (paper) band 13–22 %: median"));
+}
