@@ -129,11 +129,15 @@ fn writer_round_trip_with_labels_and_ms_to_idx() {
     assert_eq!(f.t_offset(), 1_000_000_000);
     assert_eq!(f.read_range(0, f.len()).unwrap(), ev);
     assert_eq!(f.read_labels(0, f.len()).unwrap().unwrap(), labels);
-    // ms_to_idx: searchsorted-left of ms * 1000 over relative t, length floor(t_last/1000)+1.
+    // ms_to_idx: searchsorted-left of ms * 1000 over relative t, up to the millisecond
+    // that a window ending just after the last event, [.., t_last + 1), needs:
+    // ceil((t_last + 1) / 1000), so DSEC's slicer serves it.
     let rel: Vec<i64> = ev.t.iter().map(|t| t - 1_000_000_000).collect();
-    let want: Vec<u64> = (0..=rel.last().unwrap() / 1000)
+    let end_ms = ((*rel.last().unwrap() + 1) as f64 / 1000.0).ceil() as i64;
+    let want: Vec<u64> = (0..=end_ms)
         .map(|ms| rel.partition_point(|&t| t < ms * 1000) as u64)
         .collect();
+    assert_eq!(*want.last().unwrap(), ev.len() as u64);
     assert_eq!(f.ms_to_idx(), &want[..]);
     let names: Vec<_> = std::fs::read_dir(dir.path())
         .unwrap()

@@ -75,6 +75,7 @@ fn dsec_layout_is_identical_for_jobs_and_shards_and_inspectable() {
     }
     assert_same(&j1, &merged);
     // `snowkey inspect` reads each sequence folder as a DSEC sequence.
+    let mut past_last = 0;
     for dir in seq_dirs(&j1) {
         let o = Command::cargo_bin("snowkey")
             .unwrap()
@@ -91,7 +92,35 @@ fn dsec_layout_is_identical_for_jobs_and_shards_and_inspectable() {
         assert!(r["events"].as_u64().unwrap() > 1000);
         assert_eq!(r["sequence"]["exposures"].as_array().unwrap().len(), 2);
         assert_eq!(r["sequence"]["rectify_map"], "events/left/rectify_map.h5");
+        past_last += check_ms_to_idx(&dir);
     }
+    assert!(
+        past_last > 0,
+        "some last window should end after its last event's millisecond"
+    );
+}
+
+/// `ms_to_idx` runs to the latest sample window's end, `ceil((t1 - t_offset) / 1000) + 1`
+/// entries, so DSEC's slicer (which refuses a window whose end millisecond is not an entry)
+/// serves every sample window; each entry is the first index with `t >= ms * 1000`, the
+/// tail the event count. Returns the number of entries past the last event's millisecond.
+fn check_ms_to_idx(dir: &Path) -> usize {
+    let mut t1_last = i64::MIN;
+    for e in std::fs::read_dir(dir.join("meta")).unwrap() {
+        let m: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(e.unwrap().path()).unwrap()).unwrap();
+        t1_last = t1_last.max(m["window"]["t1"].as_i64().unwrap());
+    }
+    let f = DsecEventFile::open(dir.join(dsec::EVENTS)).unwrap();
+    let off = f.t_offset();
+    let rel: Vec<i64> = f.read_range(0, f.len()).unwrap().t.iter().map(|t| t - off).collect();
+    let end_ms = ((t1_last - off) as f64 / 1000.0).ceil() as i64;
+    let want: Vec<u64> = (0..=end_ms)
+        .map(|ms| rel.iter().filter(|&&t| t < ms * 1000).count() as u64)
+        .collect();
+    assert_eq!(f.ms_to_idx(), &want[..], "{}: ms_to_idx", dir.display());
+    assert_eq!(*want.last().unwrap(), f.len());
+    (end_ms - rel.last().unwrap() / 1000) as usize
 }
 
 /// Sequence events = concatenation of each part's `[c0, c1)` (the overlap rule), labels too.
@@ -147,6 +176,7 @@ fn sequence_events_follow_the_overlap_rule_and_calibration_is_identity() {
     let mut overlaps = 0;
     for dir in seq_dirs(&d.path().join("o")) {
         overlaps += check_sequence_events(&dir);
+        check_ms_to_idx(&dir);
         let cal =
             snowkey::calib::CamToCam::from_file(&dir.join("calibration/cam_to_cam.yaml")).unwrap();
         let h = snowkey::calib::event_view_homography(&cal).unwrap();

@@ -1,11 +1,13 @@
 """Read a `snowkey generate` dataset in the DSEC-like layout the way DSEC's own tools do.
 
 uzh-rpg/DSEC's loader opens `events/left/events.h5` with h5py + hdf5plugin and slices a
-time window through `ms_to_idx` (its EventSlicer: subtract t_offset, look up
-ms_to_idx[floor(t0/1000)] and ms_to_idx[ceil(t1/1000)], refine to t0 <= t < t1). Here the
-windows are fixed 80 ms windows 50 ms apart, so they overlap: the sequence holds each
-sample's window with the earlier window winning (docs/dataset.md), which is checked against
-the per-sample parts.
+time window through `ms_to_idx` with its EventSlicer (scripts/utils/eventslicer.py),
+reimplemented below from its published behaviour: subtract t_offset, look up
+ms_to_idx[floor(t0/1000)] and ms_to_idx[ceil(t1/1000)], **None when either millisecond is
+not an entry**, refine to t0 <= t < t1. Two datasets: the default windows (disjoint), where
+every sample window sliced from the sequence equals the sample's own file, and fixed 80 ms
+windows 50 ms apart, which overlap: there the sequence holds each sample's window with the
+earlier window winning (docs/dataset.md), checked against the per-sample parts.
 """
 import json
 import math
@@ -60,27 +62,90 @@ def fixture_seq():
     pytest.fail("DSEC fixture dsec/zurich_synth_00_a not found; set SNOWKEY_FIXTURES")
 
 
-@pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
+# The same recipe with the default sampling windows (`[t0, t0 + max(exposure, 10 ms))`).
+DEFAULT_WINDOWS = RECIPE.replace('[sampling]\nwindow = "fixed"\nwindow_ms = 80.0\n', "")
+assert DEFAULT_WINDOWS != RECIPE
+
+
+def generate(tmp_path_factory, recipe):
     d = tmp_path_factory.mktemp("dsec_layout")
     (d / "seqs").mkdir()
     for n in ["zurich_synth_00_a", "zurich_synth_00_b"]:
         (d / "seqs" / n).symlink_to(fixture_seq())
-    (d / "r.toml").write_text(RECIPE)
+    (d / "r.toml").write_text(recipe)
     conftest.run_snowkey("generate", d / "r.toml", "--out", d / "out", "--no-stats", cwd=d)
     return d / "out"
 
 
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    return generate(tmp_path_factory, RECIPE)
+
+
+@pytest.fixture(scope="module")
+def disjoint(tmp_path_factory):
+    return generate(tmp_path_factory, DEFAULT_WINDOWS)
+
+
+class EventSlicer:
+    """DSEC's EventSlicer (scripts/utils/eventslicer.py) as published: the same look-ups,
+    refusals and refinement, in plain numpy. One deviation, which numpy >= 2 forces: `t` is
+    cast to int64 before `t_offset` is added (the published `uint32 array + t_offset` raises
+    OverflowError under numpy 2 for DSEC's GPS-time offsets; docs/dataset.md)."""
+
+    def __init__(self, h5f):
+        self.h5f = h5f
+        self.events = {k: h5f[f"events/{k}"] for k in ["p", "x", "y", "t"]}
+        self.ms_to_idx = np.asarray(h5f["ms_to_idx"], dtype="int64")
+        self.t_offset = int(h5f["t_offset"][()]) if "t_offset" in list(h5f.keys()) else 0
+        self.t_final = int(self.events["t"][-1]) + self.t_offset
+
+    def get_events(self, t_start_us, t_end_us):
+        assert t_start_us < t_end_us
+        t_start_us -= self.t_offset
+        t_end_us -= self.t_offset
+        t_start_ms, t_end_ms = math.floor(t_start_us / 1000), math.ceil(t_end_us / 1000)
+        t_start_ms_idx, t_end_ms_idx = self.ms2idx(t_start_ms), self.ms2idx(t_end_ms)
+        if t_start_ms_idx is None or t_end_ms_idx is None:
+            return None  # "Cannot guarantee window size anymore"
+        time_array = np.asarray(self.events["t"][t_start_ms_idx:t_end_ms_idx])
+        a, b = self.get_time_indices_offsets(time_array, t_start_us, t_end_us)
+        events = {"t": time_array[a:b].astype(np.int64) + self.t_offset}
+        for k in ["p", "x", "y"]:
+            events[k] = np.asarray(self.events[k][t_start_ms_idx + a:t_start_ms_idx + b])
+            assert events[k].size == events["t"].size
+        return events
+
+    @staticmethod
+    def get_time_indices_offsets(time_array, time_start_us, time_end_us):
+        assert time_array.ndim == 1
+        if time_array[-1] < time_start_us:
+            return time_array.size, time_array.size
+        idx_start = next(i for i in range(time_array.size) if time_array[i] >= time_start_us)
+        idx_end = time_array.size
+        for i in range(time_array.size - 1, -1, -1):
+            if time_array[i] >= time_end_us:
+                idx_end = i
+            else:
+                break
+        return idx_start, idx_end
+
+    def ms2idx(self, time_ms):
+        assert time_ms >= 0
+        if time_ms >= self.ms_to_idx.size:
+            return None
+        return self.ms_to_idx[time_ms]
+
+
 def slice_like_dsec(f, t0, t1):
-    """DSEC's EventSlicer.get_events (absolute µs in, absolute µs out)."""
-    t_offset = int(f["t_offset"][()])
-    ms_to_idx = np.asarray(f["ms_to_idx"], dtype=np.int64)
-    a_ms, b_ms = (t0 - t_offset) // 1000, math.ceil((t1 - t_offset) / 1000)
-    a = ms_to_idx[min(max(a_ms, 0), len(ms_to_idx) - 1)] if a_ms < len(ms_to_idx) else f["events/t"].shape[0]
-    b = ms_to_idx[b_ms] if b_ms < len(ms_to_idx) else f["events/t"].shape[0]
-    t = f["events/t"][a:b].astype(np.int64) + t_offset
-    keep = (t >= t0) & (t < t1)
-    return {k: f[f"events/{k}"][a:b][keep] for k in ["x", "y", "p", "label"]} | {"t": t[keep]}
+    """EventSlicer.get_events over [t0, t1) (absolute µs), with the labels of the same
+    index range; fails when the slicer refuses the window."""
+    s = EventSlicer(f)
+    ev = s.get_events(t0, t1)
+    assert ev is not None, f"DSEC's slicer refuses [{t0}, {t1}) (ms_to_idx has {s.ms_to_idx.size} entries)"
+    r0 = int(np.searchsorted(f["events/t"][:].astype(np.int64) + s.t_offset, t0, side="left"))
+    ev["label"] = f["events/label"][r0:r0 + ev["t"].size]
+    return ev
 
 
 def sequences(root):
@@ -99,7 +164,13 @@ def test_events_h5_is_dsec_and_ms_to_idx_is_searchsorted_left(dataset):
             t = f["events/t"][:].astype(np.int64)
             assert t.size > 1000 and np.all(np.diff(t) >= 0)
             ms = np.asarray(f["ms_to_idx"])
-            assert len(ms) == t[-1] // 1000 + 1 and ms[0] == 0
+            # One entry per millisecond up to the latest sample window's end (ceil), so
+            # DSEC's slicer serves every window; the entries past the last event are N.
+            metas = [json.loads(p.read_text()) for p in (seq / "meta").glob("*.json")]
+            t1_last = max(m["window"]["t1"] for m in metas) - int(f["t_offset"][()])
+            assert t1_last > t[-1]
+            assert len(ms) == math.ceil(t1_last / 1000) + 1 and ms[0] == 0
+            assert ms[-1] == t.size
             np.testing.assert_array_equal(ms, np.searchsorted(t, np.arange(len(ms)) * 1000, side="left"))
             assert set(np.unique(f["events/label"][:])) <= {0, 1}
 
@@ -129,6 +200,29 @@ def test_windows_sliced_through_ms_to_idx_match_the_sample_parts(dataset):
                     c = m["counts"]
                     assert part["t"].shape[0] == c["background_kept"] + c["snow_kept"]
     assert overlapped > 0, "fixed 80 ms windows 50 ms apart must overlap"
+
+
+def test_dsec_slicer_serves_every_sample_window_equal_to_the_sample_file(disjoint):
+    samples = 0
+    for seq in sequences(disjoint):
+        metas = sorted((json.loads(p.read_text()) for p in (seq / "meta").glob("*.json")),
+                       key=lambda m: m["window"]["t0"])
+        assert all(a["window"]["t1"] <= b["window"]["t0"] for a, b in zip(metas, metas[1:])), \
+            "default windows should not overlap"
+        with h5py.File(seq / "events/left/events.h5", "r") as f:
+            slicer = EventSlicer(f)
+            for m in metas:
+                w0, w1 = m["window"]["t0"], m["window"]["t1"]
+                got = slicer.get_events(w0, w1)
+                assert got is not None, f"{seq.name}/{m['name']}: DSEC's slicer refuses [{w0}, {w1})"
+                with h5py.File(seq / "events/left/samples" / f"{m['name']}.h5", "r") as part:
+                    assert part["t"].shape[0] > 0
+                    for k in "txyp":
+                        np.testing.assert_array_equal(got[k], part[k][:], err_msg=f"{m['name']}: {k}")
+                samples += 1
+            # Past the recording's end the slicer refuses, as published.
+            assert slicer.get_events(w1 + 1000 * slicer.ms_to_idx.size, w1 + 1000 * slicer.ms_to_idx.size + 1) is None
+    assert samples == 5
 
 
 def test_images_timestamps_exposures_and_identity_maps(dataset):

@@ -90,7 +90,8 @@ pub fn run(args: Args) -> Result<()> {
     let exposure = a.exposure.as_deref().map(parse_exposure).transpose()?;
     let mut bg = open(&a.background, frame.size)?;
     let mut snow = open(&a.snow, frame.size)?;
-    let bg_offset = dsec_t_offset(&a.background)?;
+    let bg_dsec = dsec_span(&a.background)?;
+    let bg_offset = bg_dsec.map(|(off, _)| off);
     let mut c = Compositor::new(&frame, &params, 0).context("cannot set up the compositor")?;
     let mut w = OutWriter::new(&a.out, bg_offset);
     let look = params.presence().look_ahead().0;
@@ -151,7 +152,13 @@ pub fn run(args: Args) -> Result<()> {
     if let (Some((t0, t1)), Some(path)) = (exposure, &a.matte) {
         write_matte(path, &matte_snow, frame.size, t0, t1, &params)?;
     }
-    let written = w.finish()?;
+    // The output's `ms_to_idx` serves windows up to the background's end: its last event
+    // + 1 µs, or as far as a DSEC background's own `ms_to_idx` reaches.
+    let bg_end = [
+        (bg_last > i64::MIN).then(|| bg_last.saturating_add(1)),
+        bg_dsec.and_then(|(_, end)| end),
+    ];
+    let written = w.finish(bg_end.into_iter().flatten().max())?;
     print_counts(counts, written);
     Ok(())
 }
@@ -233,12 +240,20 @@ fn open(path: &Path, size: SensorSize) -> Result<Box<dyn EventSource>> {
 }
 
 /// `t_offset` of a DSEC-layout background file (None for other formats).
-fn dsec_t_offset(path: &Path) -> Result<Option<i64>> {
+/// A DSEC background's `t_offset` and the end of the windows its `ms_to_idx` serves
+/// (`t_offset + 1000 (len - 1)` µs; `None` for an empty table); `None` for other formats.
+fn dsec_span(path: &Path) -> Result<Option<(i64, Option<i64>)>> {
     if !snowkey::io::dsec::report::is_hdf5(path)? {
         return Ok(None);
     }
     match snowkey::io::dsec::report::hdf5_kind(path)? {
-        "dsec" => Ok(Some(DsecEventFile::open(path)?.t_offset())),
+        "dsec" => {
+            let f = DsecEventFile::open(path)?;
+            let off = f.t_offset();
+            let n = f.ms_to_idx().len() as i64;
+            let end = (n > 0).then(|| off.saturating_add((n - 1) * 1000));
+            Ok(Some((off, end)))
+        }
         _ => Ok(None),
     }
 }
@@ -303,9 +318,13 @@ impl OutWriter {
         Ok(())
     }
 
-    fn finish(mut self) -> Result<u64> {
+    /// Close the file; `ms_to_idx` covers windows up to `end` (absolute µs, exclusive).
+    fn finish(mut self, end: Option<i64>) -> Result<u64> {
         self.writer(None)?;
-        let w = self.w.take().expect("writer exists");
+        let mut w = self.w.take().expect("writer exists");
+        if let Some(end) = end {
+            w.cover_until(end);
+        }
         let n = w.len();
         w.finish()?;
         Ok(n)

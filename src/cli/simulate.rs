@@ -224,13 +224,16 @@ fn out_format(path: &Path, forced: Option<Format>) -> anyhow::Result<Format> {
 
 fn open_sink(path: &Path, format: Format, p: &SnowParams) -> anyhow::Result<Box<dyn EventSink>> {
     Ok(match format {
-        // DSEC layout with `t_offset` = the recording's start, so times stay absolute.
+        // DSEC layout with `t_offset` = the recording's start, so times stay absolute;
+        // `ms_to_idx` covers the whole recording (events lie in `(start, start + duration]`).
         Format::DsecH5 => {
             let opts = DsecWriteOptions {
                 t_offset: Some(p.start.0),
                 ..DsecWriteOptions::default()
             };
-            Box::new(DsecWriter::create(path, opts)?)
+            let mut w = DsecWriter::create(path, opts)?;
+            w.cover_until(p.start.0.saturating_add(p.duration.0).saturating_add(1));
+            Box::new(w)
         }
         f => create_sink(path, Some(f), p.size)?,
     })

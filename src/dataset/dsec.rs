@@ -158,7 +158,8 @@ pub fn identity_cam_to_cam(rect0: &Camera, q: Option<&Matrix4<f64>>) -> String {
 
 /// Assemble the sequence's `events.h5` at `path` (temp name, renamed on success) from the
 /// samples' parts, in [`order`]; one part in memory at a time. `t_offset` is the first
-/// window's start. Returns the number of events written.
+/// window's start; `ms_to_idx` runs to the latest window end, so DSEC's slicer serves every
+/// sample window. Returns the number of events written.
 pub fn write_events(path: &Path, samples: &[SeqSample]) -> Result<u64, DatasetError> {
     let windows: Vec<_> = samples.iter().map(|s| s.window).collect();
     let opts = DsecWriteOptions {
@@ -167,6 +168,9 @@ pub fn write_events(path: &Path, samples: &[SeqSample]) -> Result<u64, DatasetEr
         ..Default::default()
     };
     let mut w = DsecWriter::create(path, opts)?;
+    if let Some(end) = windows.iter().map(|w| w.1 .0).max() {
+        w.cover_until(end);
+    }
     for (s, (c0, c1)) in samples.iter().zip(contributions(&windows)) {
         let r = EvsnowH5Reader::open(&s.part)?;
         let (ev, labels) = r.read_all()?;

@@ -1,7 +1,14 @@
 //! Writing DSEC `events.h5` as a stream: resizable chunked Blosc-zstd datasets,
 //! `ms_to_idx` built incrementally, temp name renamed into place on `finish`.
+//!
+//! `ms_to_idx[ms]` is the first index with `t >= ms * 1000` (relative µs), and the table
+//! runs to `ceil(end / 1000)` inclusive, where `end` is the recording's end (exclusive:
+//! at least the last event + 1 µs, or what [`DsecWriter::cover_until`] sets), so DSEC's
+//! `EventSlicer` (which refuses a window whose `ceil(t1 / 1000)` is not an entry) serves
+//! every window up to the end; the entries past the last event equal the event count.
 
 use super::h5util::{h5err, ColumnWriter, Compression, TempOutput};
+use super::reader::{MAX_MS_TO_IDX, MS_TO_IDX_SLACK};
 use crate::events::Events;
 use crate::io::{EventSink, IoError};
 use std::path::{Path, PathBuf};
@@ -43,6 +50,8 @@ pub struct DsecWriter {
     ms_to_idx: ColumnWriter<u64>,
     t_offset: Option<i64>,
     last_t: Option<i64>,
+    /// Recording end (absolute µs, exclusive) set by [`DsecWriter::cover_until`].
+    end: Option<i64>,
     file: hdf5::File,
     // Declared last: dropped after the HDF5 handles are closed.
     out: TempOutput,
@@ -85,6 +94,7 @@ impl DsecWriter {
             ms_to_idx: ColumnWriter::create(path, &file, "ms_to_idx", "ms_to_idx", 4096, comp)?,
             t_offset: opts.t_offset,
             last_t: None,
+            end: None,
             file,
             out,
         })
@@ -138,6 +148,40 @@ impl DsecWriter {
         Ok(())
     }
 
+    /// The recording lasts until `end` µs (absolute, exclusive; the latest of several calls
+    /// counts): `ms_to_idx` gets entries up to `ceil((end - t_offset) / 1000)`, so a window
+    /// ending there can be sliced through it. Without a call (or with an earlier `end`) the
+    /// table covers the last event + 1 µs. Ignored when no `t_offset` is known by `finish`
+    /// (no events and none given).
+    pub fn cover_until(&mut self, end: i64) {
+        self.end = Some(self.end.map_or(end, |e| e.max(end)));
+    }
+
+    /// Pad `ms_to_idx` with the event count up to `ceil(end / 1000)` (relative), at most
+    /// [`MS_TO_IDX_SLACK`] entries past the last event's millisecond (the reader's bound).
+    fn pad_ms_to_idx(&mut self) -> Result<(), IoError> {
+        let Some(off) = self.t_offset else {
+            return Ok(());
+        };
+        let ends = [self.last_t.map(|t| t + 1), self.end];
+        let Some(end) = ends.into_iter().flatten().max() else {
+            return Ok(());
+        };
+        let rel = end - off;
+        if rel <= 0 {
+            return Ok(());
+        }
+        let last_ms = self.last_t.map_or(0, |t| ((t - off) / 1000) as u64);
+        let want = ((rel as u64).div_ceil(1000) + 1)
+            .min(last_ms.saturating_add(MS_TO_IDX_SLACK))
+            .min(MAX_MS_TO_IDX);
+        let n = self.len();
+        while self.ms_to_idx.len() < want {
+            self.ms_to_idx.push(&self.path, n)?;
+        }
+        Ok(())
+    }
+
     fn check_batch(&self, ev: &Events, labels: Option<&[u8]>) -> Result<(), IoError> {
         let path = &self.path;
         ev.validate_sorted()
@@ -181,6 +225,7 @@ impl DsecWriter {
         if let Some(l) = self.label.as_mut() {
             l.flush(&path)?;
         }
+        self.pad_ms_to_idx()?;
         self.ms_to_idx.flush(&path)?;
         let off = self.t_offset.unwrap_or(0);
         self.file

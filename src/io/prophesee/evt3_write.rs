@@ -1,15 +1,19 @@
 //! EVT 3.0 encoder and RAW writer. Runs of events with the same time, row and polarity
-//! whose columns rise within 12 pixels become VECT_BASE_X + VECT_12 words; the rest are
+//! whose columns rise within 12 pixels become VECT_BASE_X + VECT_12 words (VECT_BASE_X
+//! omitted only when a VECT_12 continues the previous one on the same row); the rest are
 //! ADDR_X words. TIME_HIGH words step at most 2047 units at a time, so the decoder's
 //! rollover rule (a back-step of 2048 or more) recovers absolute times of any size up
-//! to [`MAX_EVT3_TIME_US`]. Decoding the output gives back the same events in the same order.
+//! to [`MAX_EVT3_TIME_US`]. Each TIME_HIGH is followed by a TIME_LOW (even a low part of
+//! 0), so decoders that keep the low part across a TIME_HIGH read the same times as
+//! openeb's, which resets it. Decoding the output gives back the same events in the same
+//! order.
 
 use crate::events::{Events, SensorSize};
 use std::io::Write;
 use thiserror::Error;
 
 /// Largest time the encoder accepts (2^42 µs, ~51 days): the TIME_HIGH ramp from 0 up to
-/// the first event costs one word per 8.4 s, ~1 MB at this limit.
+/// the first event costs two words (TIME_HIGH, TIME_LOW) per 8.4 s, ~2 MB at this limit.
 pub const MAX_EVT3_TIME_US: i64 = 1 << 42;
 const MAX_STEP: i64 = 2047;
 
@@ -94,7 +98,9 @@ pub struct Evt3Encoder {
     /// The time the decoder currently holds.
     t: i64,
     y: Option<u16>,
-    /// Vector base x and polarity the decoder currently holds.
+    /// Vector base x and polarity the decoder holds, while a VECT_12 may continue it:
+    /// forgotten after an ADDR_Y or ADDR_X word, so VECT_BASE_X is omitted only between
+    /// vectors of one row with no single event in between (decoders agree there).
     base: Option<(u32, u8)>,
     count: u64,
 }
@@ -135,6 +141,7 @@ impl Evt3Encoder {
             if self.y != Some(y) {
                 push(out, y);
                 self.y = Some(y);
+                self.base = None;
             }
             let mut mask = 1u32;
             let mut j = i + 1;
@@ -156,6 +163,9 @@ impl Evt3Encoder {
                 self.base = Some((x0 + 12, p));
             } else {
                 push(out, 0x2000 | ((p as u16) << 11) | x0 as u16);
+                // Some decoders (expelliarmus) take a vector's polarity from the last
+                // ADDR_X: restate the base after one.
+                self.base = None;
             }
             i = j;
         }
@@ -164,6 +174,9 @@ impl Evt3Encoder {
         Ok(())
     }
 
+    /// Every TIME_HIGH is followed by a TIME_LOW, as the sensor sends them: decoders
+    /// disagree on the low part right after a TIME_HIGH (openeb resets it to 0, others
+    /// keep the previous one; docs/formats.md), so the writer never relies on either.
     fn set_time(&mut self, t: i64, out: &mut Vec<u8>) {
         let high = t >> 12;
         if self.high != Some(high) {
@@ -171,12 +184,13 @@ impl Evt3Encoder {
             while high - cur > MAX_STEP {
                 cur += MAX_STEP;
                 push(out, 0x8000 | (cur & 0xFFF) as u16);
+                push(out, 0x6000);
             }
             push(out, 0x8000 | (high & 0xFFF) as u16);
+            push(out, 0x6000 | (t & 0xFFF) as u16);
             self.high = Some(high);
-            self.t = high << 12;
-        }
-        if self.t != t {
+            self.t = t;
+        } else if self.t != t {
             push(out, 0x6000 | (t & 0xFFF) as u16);
             self.t = t;
         }
@@ -241,5 +255,58 @@ impl<W: Write> Evt3Writer<W> {
     pub fn finish(mut self) -> Result<W, WriteError> {
         self.inner.flush()?;
         Ok(self.inner)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn words(events: &Events) -> Vec<u16> {
+        let mut enc = Evt3Encoder::new(SensorSize::new(640, 480)).unwrap();
+        let mut out = Vec::new();
+        enc.encode(events, &mut out).unwrap();
+        out.chunks_exact(2)
+            .map(|c| u16::from_le_bytes([c[0], c[1]]))
+            .collect()
+    }
+
+    fn events(ev: &[(u16, u16, i64, u8)]) -> Events {
+        let mut e = Events::new();
+        for &(x, y, t, p) in ev {
+            e.push(x, y, t, p);
+        }
+        e
+    }
+
+    #[test]
+    fn every_time_high_is_followed_by_a_time_low() {
+        // A multiple of 4096 after a non-zero low part, the 2^24 rollover, a long gap.
+        let ts = [4095, 4096, 8192, (1 << 24) - 1, 1 << 24, (1 << 24) + 40_000_000];
+        let ev = events(&ts.map(|t| (1, 2, t, 1)));
+        let w = words(&ev);
+        let highs: Vec<usize> = (0..w.len()).filter(|&i| w[i] >> 12 == 0x8).collect();
+        assert!(highs.len() > 6, "the long gap needs ramp words: {highs:?}");
+        for &i in &highs {
+            assert_eq!(w.get(i + 1).map(|v| v >> 12), Some(0x6), "word {i}: {w:04x?}");
+        }
+        // The word after the TIME_HIGH of t = 4096 states a low part of 0.
+        assert_eq!(&w[4..6], &[0x8001, 0x6000], "{w:04x?}");
+    }
+
+    #[test]
+    fn an_addr_x_between_vectors_restates_the_vector_base() {
+        // Row 5, OFF: x 100..=111 (a VECT_12), then x 112, 113 continue its base.
+        let run: Vec<_> = (100..114).map(|x| (x, 5, 10, 0)).collect();
+        let w = words(&events(&run));
+        let bases = w.iter().filter(|&&v| v >> 12 == 0x3).count();
+        assert_eq!(bases, 1, "a continued vector needs no new base: {w:04x?}");
+        // The same with an ON event in between on the same row: the base is restated.
+        let mut ev = run[..12].to_vec();
+        ev.push((300, 5, 10, 1));
+        ev.extend_from_slice(&run[12..]);
+        let w = words(&events(&ev));
+        let bases: Vec<_> = w.iter().filter(|&&v| v >> 12 == 0x3).collect();
+        assert_eq!(bases, [&0x3064, &0x3070], "{w:04x?}");
     }
 }

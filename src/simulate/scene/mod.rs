@@ -379,6 +379,8 @@ fn write_events(
         ..DsecWriteOptions::default()
     };
     let mut out = DsecWriter::create(path, opts)?;
+    // Events lie in `(t0, t_end]`: `ms_to_idx` serves windows up to `t_end + 1`.
+    out.cover_until(setup.timeline.t_end.0 + 1);
     let steps = event_steps(&setup.timeline, setup.config.dt_us);
     let eps = params.log_eps;
     let (mut cur, mut next) = (vec![0f32; n], vec![0f32; n]);
