@@ -103,7 +103,11 @@ fn convert_covers_the_last_event() {
     let csv = d.path().join("in.csv");
     std::fs::write(&csv, "t,x,y,p\n100,1,2,1\n1500,3,4,0\n4000,5,6,1\n").unwrap();
     let out = d.path().join("out.h5");
-    ok(snowkey().arg("convert").arg(&csv).arg(&out));
+    ok(snowkey()
+        .arg("convert")
+        .arg(&csv)
+        .arg(&out)
+        .args(["--width", "30", "--height", "20"]));
     // t_offset = 100: the last event is at 3900 µs relative, a window to 4001 ends in ms 4.
     assert_eq!(check(&out, 4001), 3);
 }
@@ -139,7 +143,8 @@ fn composite_covers_the_background_recording() {
     ok(snowkey()
         .current_dir(d.path())
         .args(["composite", "--background", "bg.h5", "--snow", "snow.h5"])
-        .args(["--luminance", "lum.png", "--out", "out.h5"]));
+        .args(["--luminance", "lum.png", "--brightness-value", "0.8"])
+        .args(["--out", "out.h5"]));
     // The output serves what the background served: up to its table's last millisecond.
     let served = t0 + ((bg_end - t0) as f64 / 1000.0).ceil() as i64 * 1000;
     assert!(check(&d.path().join("out.h5"), served) > 0);
