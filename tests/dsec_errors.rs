@@ -462,18 +462,19 @@ fn unfiltered_chunk_smaller_than_a_chunk_is_refused() {
 #[test]
 fn ms_to_idx_longer_than_the_recording_is_refused() {
     let dir = tempfile::tempdir().unwrap();
-    // Events span 15 ms; 200 000 entries would be more than three minutes.
+    // Events span 15 ms; 700 000 entries would be more than the ten minutes (600 001
+    // entries) accepted past the last event.
     let p = craft(
         dir.path(),
         "long_ms.h5",
         Craft {
-            ms_to_idx: Some(vec![5000; 200_000]),
+            ms_to_idx: Some(vec![5000; 700_000]),
             ..Default::default()
         },
     );
     let e = inspect_fails(&p);
     assert!(
-        e.contains("`ms_to_idx`") && e.contains("200000 entries"),
+        e.contains("`ms_to_idx`") && e.contains("700000 entries"),
         "{e}"
     );
 }

@@ -18,7 +18,13 @@ fn check(path: &Path, t1_last: i64) -> u64 {
     let f = DsecEventFile::open(path).unwrap();
     let n = f.len();
     let off = f.t_offset();
-    let rel: Vec<i64> = f.read_range(0, n).unwrap().t.iter().map(|t| t - off).collect();
+    let rel: Vec<i64> = f
+        .read_range(0, n)
+        .unwrap()
+        .t
+        .iter()
+        .map(|t| t - off)
+        .collect();
     let ms = f.ms_to_idx();
     let end_ms = ((t1_last - off) as f64 / 1000.0).ceil() as usize;
     assert_eq!(
@@ -78,12 +84,17 @@ fn writer_covers_the_last_event_and_the_given_end() {
     let p = d.path().join("empty.h5");
     write(&p, &Events::new(), off, Some(off + 3500));
     assert_eq!(check(&p, off + 3500), 0);
-    // An end more than an hour after the last event is cut at the reader's bound, and
+    // An end more than ten minutes after the last event is cut at the reader's bound, and
     // the file opens.
     let p = d.path().join("far.h5");
-    write(&p, &events(&[off + 1500]), off, Some(off + 2 * 3_600_000_000));
+    write(
+        &p,
+        &events(&[off + 1500]),
+        off,
+        Some(off + 2 * 3_600_000_000),
+    );
     let f = DsecEventFile::open(&p).unwrap();
-    assert_eq!(f.ms_to_idx().len(), 1 + 3_600_001);
+    assert_eq!(f.ms_to_idx().len(), 1 + 600_001);
     assert_eq!(*f.ms_to_idx().last().unwrap(), 1);
 }
 

@@ -113,7 +113,13 @@ fn check_ms_to_idx(dir: &Path) -> usize {
     }
     let f = DsecEventFile::open(dir.join(dsec::EVENTS)).unwrap();
     let off = f.t_offset();
-    let rel: Vec<i64> = f.read_range(0, f.len()).unwrap().t.iter().map(|t| t - off).collect();
+    let rel: Vec<i64> = f
+        .read_range(0, f.len())
+        .unwrap()
+        .t
+        .iter()
+        .map(|t| t - off)
+        .collect();
     let end_ms = ((t1_last - off) as f64 / 1000.0).ceil() as i64;
     let want: Vec<u64> = (0..=end_ms)
         .map(|ms| rel.iter().filter(|&&t| t < ms * 1000).count() as u64)

@@ -14,10 +14,10 @@ pub const DSEC_SENSOR: SensorSize = SensorSize::new(640, 480);
 /// Largest `ms_to_idx` accepted before allocating (1e8 ms, about 28 hours).
 pub(crate) const MAX_MS_TO_IDX: u64 = 100_000_000;
 
-/// Entries of `ms_to_idx` accepted past the last event's millisecond (one hour; at most
-/// 29 MB allocated for a corrupt shape). snowkey's writer pads the table to the
+/// Entries of `ms_to_idx` accepted past the last event's millisecond (ten minutes; at
+/// most 4.8 MB allocated for a corrupt shape). snowkey's writer pads the table to the
 /// recording's end, at most this far past the last event.
-pub(crate) const MS_TO_IDX_SLACK: u64 = 3_600_001;
+pub(crate) const MS_TO_IDX_SLACK: u64 = 600_001;
 
 /// Raw-data chunk cache per dataset when reading (bytes).
 const READ_CHUNK_CACHE: usize = 8 << 20;
@@ -74,13 +74,15 @@ impl DsecEventFile {
         };
         let t_offset = read_t_offset(path, &file)?;
         // ms_to_idx has one entry per millisecond of the recording: bound its length by the
-        // last event's time (plus an hour, MS_TO_IDX_SLACK) before reading it, so a corrupt shape cannot
+        // last event's time (plus ten minutes, MS_TO_IDX_SLACK) before reading it, so a corrupt shape cannot
         // make the reader allocate for it (a fuzz finding).
         let span_ms = match t.len {
             0 => 0,
             n => h5util::read_time(path, &t, n - 1..n, 0)?[0].max(0) / 1000,
         };
-        let max_ms = (span_ms as u64).saturating_add(MS_TO_IDX_SLACK).min(MAX_MS_TO_IDX);
+        let max_ms = (span_ms as u64)
+            .saturating_add(MS_TO_IDX_SLACK)
+            .min(MAX_MS_TO_IDX);
         let ms_to_idx = read_ms_to_idx(path, &file, t.len, max_ms)?;
         let fast = fast_columns(path, &file, [&x, &y, &t, &p])?;
         let mut me = Self {
@@ -664,7 +666,7 @@ fn read_ms_to_idx(path: &Path, file: &hdf5::File, n: u64, max: u64) -> Result<Ve
             "ms_to_idx",
             format!(
                 "has {} entries, more than the {max} accepted (one per millisecond up to the \
-                 last event, plus an hour); the file is corrupt",
+                 last event, plus ten minutes); the file is corrupt",
                 c.len
             ),
         ));

@@ -282,13 +282,24 @@ mod tests {
     #[test]
     fn every_time_high_is_followed_by_a_time_low() {
         // A multiple of 4096 after a non-zero low part, the 2^24 rollover, a long gap.
-        let ts = [4095, 4096, 8192, (1 << 24) - 1, 1 << 24, (1 << 24) + 40_000_000];
+        let ts = [
+            4095,
+            4096,
+            8192,
+            (1 << 24) - 1,
+            1 << 24,
+            (1 << 24) + 40_000_000,
+        ];
         let ev = events(&ts.map(|t| (1, 2, t, 1)));
         let w = words(&ev);
         let highs: Vec<usize> = (0..w.len()).filter(|&i| w[i] >> 12 == 0x8).collect();
         assert!(highs.len() > 6, "the long gap needs ramp words: {highs:?}");
         for &i in &highs {
-            assert_eq!(w.get(i + 1).map(|v| v >> 12), Some(0x6), "word {i}: {w:04x?}");
+            assert_eq!(
+                w.get(i + 1).map(|v| v >> 12),
+                Some(0x6),
+                "word {i}: {w:04x?}"
+            );
         }
         // The word after the TIME_HIGH of t = 4096 states a low part of 0.
         assert_eq!(&w[4..6], &[0x8001, 0x6000], "{w:04x?}");
