@@ -315,6 +315,11 @@ fn u16_bytes(v: impl Iterator<Item = u16>) -> Vec<u8> {
     v.flat_map(u16::to_ne_bytes).collect()
 }
 
+/// The 8-bit interleaved `H x W x 3` samples [`write_rgb8`] encodes.
+pub fn interleave_u8(img: &Rgb) -> Vec<u8> {
+    interleave(img).map(to_u8).collect()
+}
+
 fn interleave(img: &Rgb) -> impl Iterator<Item = f64> + '_ {
     let [r, g, b] = &img.planes;
     r.iter().zip(g).zip(b).flat_map(|((r, g), b)| [*r, *g, *b])

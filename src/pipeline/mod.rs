@@ -5,6 +5,7 @@
 
 pub mod clip;
 pub mod manifest;
+pub mod ondemand;
 pub mod plan;
 mod run;
 pub mod sample;
@@ -13,7 +14,8 @@ pub mod snow;
 pub mod sources;
 
 pub use manifest::{merge, Manifest, ShardRef};
-pub use plan::{Plan, SamplePlan, SeqDraw, SequencePlan};
+pub use ondemand::OnDemand;
+pub use plan::{epoch_seed, Plan, SamplePlan, SeqDraw, SequencePlan};
 pub use run::{build_plan, finalize, generate, merge_manifests, prepare_output, Outcome, Report};
 
 use std::path::{Path, PathBuf};

@@ -76,8 +76,29 @@ impl Plan {
 /// Draw the sequence-level parameters of output sequence `name`.
 /// `night`: the background's own lighting (synthetic scenes), which then wins over the draw.
 pub fn draw_sequence(recipe: &Recipe, name: &str, night: Option<bool>) -> SeqDraw {
+    draw_sequence_seeded(recipe, recipe.seed, name, night)
+}
+
+/// The seed of the draws of `epoch` (augmentation, placement, haze, lighting, thinning):
+/// the recipe seed at epoch 0 (what `generate` writes), else one derived from
+/// (recipe seed, epoch). Backgrounds, snow clips and frames do not depend on it.
+pub fn epoch_seed(recipe_seed: u64, epoch: u64) -> u64 {
+    if epoch == 0 {
+        recipe_seed
+    } else {
+        seed::derive(recipe_seed, "", "", &format!("epoch-{epoch}"))
+    }
+}
+
+/// [`draw_sequence`] with another draw seed (see [`epoch_seed`]).
+pub fn draw_sequence_seeded(
+    recipe: &Recipe,
+    draw_seed: u64,
+    name: &str,
+    night: Option<bool>,
+) -> SeqDraw {
     let p = &recipe.params;
-    let mut rng = seed::rng(recipe.seed, name, seed::SEQUENCE_LEVEL, "params");
+    let mut rng = seed::rng(draw_seed, name, seed::SEQUENCE_LEVEL, "params");
     let drawn = p.lighting.sample(&mut rng);
     let lighting = match night {
         Some(true) => "night".to_string(),
@@ -93,7 +114,7 @@ pub fn draw_sequence(recipe: &Recipe, name: &str, night: Option<bool>) -> SeqDra
     let alpha = p.alpha.sample(&mut rng);
     let a_amb = p.a_amb.sample(&mut rng);
     let a_loc = p.a_loc.sample(&mut rng);
-    let mut jr = seed::rng(recipe.seed, name, seed::SEQUENCE_LEVEL, "placement");
+    let mut jr = seed::rng(draw_seed, name, seed::SEQUENCE_LEVEL, "placement");
     let jitter = (0..density)
         .map(|_| {
             [

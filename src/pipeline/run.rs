@@ -279,6 +279,7 @@ pub fn generate(
                         sources: &sources,
                         seq: s,
                         sample: sp,
+                        draw_seed: recipe.seed,
                     };
                     job.run(
                         &work,

@@ -32,10 +32,43 @@ struct Rendered {
     snow_augment: crate::augment::SnowAugment,
 }
 
+impl Rendered {
+    fn size(&self) -> SensorSize {
+        SensorSize::new(self.gt.width as u16, self.gt.height as u16)
+    }
+}
+
 pub struct SampleJob<'a> {
     pub sources: &'a InputSources<'a>,
     pub seq: &'a SequencePlan,
     pub sample: &'a SamplePlan,
+    /// Seed of the sample's draws (snow offsets, thinning stream): the recipe seed for
+    /// what `generate` writes, [`super::plan::epoch_seed`] for another epoch.
+    pub draw_seed: u64,
+}
+
+/// One sample computed in memory: the arrays `generate` writes for it (images as the
+/// 8-bit PNGs hold them, interleaved `H x W x 3`), and its meta.
+#[derive(Debug, Clone)]
+pub struct SampleArrays {
+    pub size: SensorSize,
+    /// `masked_images/<name>.png`: the snowy image.
+    pub snowy: Vec<u8>,
+    /// `gt_images/<name>.png`.
+    pub gt: Vec<u8>,
+    /// `haze_images/<name>.png`.
+    pub haze: Vec<u8>,
+    /// `mask/<name>.png`, `H x W`.
+    pub mask: Vec<u8>,
+    /// `depth/<name>.exr`: the normalised depth `d`, `H x W`.
+    pub depth: Vec<f32>,
+    /// `events/events_<name>.h5` with its labels.
+    pub events: Events,
+    pub labels: Vec<u8>,
+    /// `voxel/events_<name>.npy` (EVSnow layout only), `H x W x BINS`.
+    pub voxel: Option<Vec<f32>>,
+    /// `meta/<name>.json`; its `hashes` are empty unless asked for.
+    pub meta: SampleMeta,
 }
 
 impl SampleJob<'_> {
@@ -113,7 +146,7 @@ impl SampleJob<'_> {
         let bright = crate::render::brightness(&l_haze, d.haze_a, &light)?;
         // Snow.
         let clip = self.sources.clip(&self.seq.snow)?;
-        let placed = super::snow::place(recipe.seed, self.seq, &clip, size, (a, b))?;
+        let placed = super::snow::place(self.draw_seed, self.seq, &clip, size, (a, b))?;
         let (snow, snow_refs, snow_outside) = (placed.events, placed.refs, placed.outside);
         let snow_augment = placed.augment;
         let params = self.composite_params();
@@ -183,7 +216,7 @@ impl SampleJob<'_> {
             refractory_us: c.refractory.0,
             thinning: c
                 .haze_thinning
-                .then(|| ThinningKey::new(self.recipe().seed, &self.seq.name, &self.sample.name)),
+                .then(|| ThinningKey::new(self.draw_seed, &self.seq.name, &self.sample.name)),
         }
     }
 
@@ -196,25 +229,9 @@ impl SampleJob<'_> {
     ) -> Result<SampleHashes, PipelineError> {
         let r = self.render()?;
         let n = SampleNames::new(self.recipe().layout, &self.sample.name);
+        let vox = n.voxel.as_ref().map(|_| evsnow_voxel(&r.events, r.size()));
         let mut st = SampleStage::new(work)?;
-        let size = SensorSize::new(r.gt.width as u16, r.gt.height as u16);
-        images::write_rgb8(&st.path(&n.snowy)?, &r.snowy)?;
-        images::write_rgb8(&st.path(&n.gt)?, &r.gt)?;
-        images::write_grey8_raw(&st.path(&n.mask)?, r.gt.width, r.gt.height, &r.mask)?;
-        images::write_rgb8(&st.path(&n.haze)?, &r.hazy)?;
-        images::write_exr_z(&st.path(&n.depth)?, r.gt.width, r.gt.height, &r.depth)?;
-        crate::io::evsnow_h5::write_evsnow_h5(&st.path(&n.events)?, &r.events, Some(&r.labels))?;
-        if let Some(v) = &n.voxel {
-            let vox = evsnow_voxel(&r.events, size);
-            let vp = st.path(v)?;
-            let shape = [
-                size.height as usize,
-                size.width as usize,
-                crate::dataset::voxel::BINS,
-            ];
-            std::fs::write(&vp, npy::npy_f32_bytes(&shape, &vox))
-                .map_err(|e| PipelineError::Dataset(crate::dataset::DatasetError::io(&vp, e)))?;
-        }
+        self.stage(&r, &n, vox.as_deref(), &mut st)?;
         let hashes = st.hashes()?;
         let meta = self.meta(&r, hashes.clone())?;
         let bytes =
@@ -224,6 +241,63 @@ impl SampleJob<'_> {
         let mut all = hashes;
         all.insert(meta_rel, crate::dataset::sample::sha256_bytes(&bytes));
         Ok(all)
+    }
+
+    /// The sample in memory, exactly as [`SampleJob::run`] would write it. With
+    /// `hashes`, every file is also written into a temporary folder under `work` (then
+    /// removed) so that the meta's `hashes` are those of the files `run` writes.
+    pub fn compute(&self, work: &Path, hashes: bool) -> Result<SampleArrays, PipelineError> {
+        let r = self.render()?;
+        let n = SampleNames::new(self.recipe().layout, &self.sample.name);
+        let vox = n.voxel.as_ref().map(|_| evsnow_voxel(&r.events, r.size()));
+        let h = if hashes {
+            let mut st = SampleStage::new(work)?;
+            self.stage(&r, &n, vox.as_deref(), &mut st)?;
+            st.hashes()?
+        } else {
+            BTreeMap::new()
+        };
+        let meta = self.meta(&r, h)?;
+        Ok(SampleArrays {
+            size: r.size(),
+            snowy: images::interleave_u8(&r.snowy),
+            gt: images::interleave_u8(&r.gt),
+            haze: images::interleave_u8(&r.hazy),
+            mask: r.mask,
+            depth: r.depth,
+            events: r.events,
+            labels: r.labels,
+            voxel: vox,
+            meta,
+        })
+    }
+
+    /// Write every file of the sample but the meta into the stage.
+    fn stage(
+        &self,
+        r: &Rendered,
+        n: &SampleNames,
+        vox: Option<&[f32]>,
+        st: &mut SampleStage,
+    ) -> Result<(), PipelineError> {
+        images::write_rgb8(&st.path(&n.snowy)?, &r.snowy)?;
+        images::write_rgb8(&st.path(&n.gt)?, &r.gt)?;
+        images::write_grey8_raw(&st.path(&n.mask)?, r.gt.width, r.gt.height, &r.mask)?;
+        images::write_rgb8(&st.path(&n.haze)?, &r.hazy)?;
+        images::write_exr_z(&st.path(&n.depth)?, r.gt.width, r.gt.height, &r.depth)?;
+        crate::io::evsnow_h5::write_evsnow_h5(&st.path(&n.events)?, &r.events, Some(&r.labels))?;
+        if let (Some(v), Some(vox)) = (&n.voxel, vox) {
+            let size = r.size();
+            let vp = st.path(v)?;
+            let shape = [
+                size.height as usize,
+                size.width as usize,
+                crate::dataset::voxel::BINS,
+            ];
+            std::fs::write(&vp, npy::npy_f32_bytes(&shape, vox))
+                .map_err(|e| PipelineError::Dataset(crate::dataset::DatasetError::io(&vp, e)))?;
+        }
+        Ok(())
     }
 
     fn meta(
