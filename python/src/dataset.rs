@@ -188,6 +188,10 @@ self_cell::self_cell!(
 #[pyclass(module = "snowkey._native", frozen)]
 pub struct NativeDataset {
     planned: Planned,
+    /// The dataset's own rayon pool (a forked child must not touch the parent's global
+    /// pool, whose threads it does not have; the Python side rebuilds this object after
+    /// a fork).
+    pool: rayon::ThreadPool,
     split: String,
     len: usize,
 }
@@ -197,15 +201,20 @@ impl NativeDataset {
     /// `cache`: the folder in the role of `generate --out` (synthetic scenes, depth cache).
     /// `workers`: concurrent callers expected (ONNX depth sessions).
     #[new]
-    #[pyo3(signature = (recipe, split, cache, workers=1, prepare_jobs=1))]
+    #[pyo3(signature = (recipe, split, cache, threads=1, workers=1, prepare_jobs=1))]
     fn new(
         py: Python<'_>,
         recipe: &Recipe,
         split: String,
         cache: PathBuf,
+        threads: usize,
         workers: usize,
         prepare_jobs: usize,
     ) -> PyResult<Self> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.max(1))
+            .build()
+            .map_err(|e| value(format!("thread pool: {e}")))?;
         let r = recipe.inner.clone();
         let sp = split.clone();
         let (planned, len) = guarded(py, move || {
@@ -215,7 +224,12 @@ impl NativeDataset {
             od.prepare(&sp, prepare_jobs)?;
             Ok((planned, len))
         })?;
-        Ok(Self { planned, split, len })
+        Ok(Self {
+            planned,
+            pool,
+            split,
+            len,
+        })
     }
 
     fn __len__(&self) -> usize {
@@ -238,8 +252,9 @@ impl NativeDataset {
     fn get<'py>(&self, py: Python<'py>, index: usize, epoch: u64, hashes: bool) -> PyResult<Bound<'py, PyDict>> {
         let od = self.planned.borrow_dependent();
         let split = self.split.as_str();
+        let pool = &self.pool;
         let (s, meta) = guarded(py, || {
-            let s = od.compute(split, index, epoch, hashes)?;
+            let s = pool.install(|| od.compute(split, index, epoch, hashes))?;
             let meta = serde_json::to_string(&s.meta).map_err(|e| value(e.to_string()))?;
             Ok((s, meta))
         })?;

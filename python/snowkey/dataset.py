@@ -1,0 +1,147 @@
+"""`snowkey.Dataset`: a map-style dataset that composites sample ``i`` on demand, and
+`evsnow_tensors`, EVSnow's network input and target built from a sample."""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any, Dict, List, Optional, Tuple, Union
+
+import numpy as np
+
+from . import _native
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+
+def _default_cache(recipe: "_native.Recipe") -> str:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "snowkey", f"{recipe.name}-{recipe.hash[:12]}")
+
+
+class Dataset:
+    """Split ``split`` of a recipe as a map-style dataset (``torch.utils.data.Dataset``'s
+    protocol, numpy outputs). ``ds[i]`` composites sample ``i`` (``generate``'s order)
+    and returns a dict: ``masked_image``, ``gt_image``, ``haze_image`` (H x W x 3 uint8),
+    ``mask`` (H x W uint8), ``depth`` (H x W float32), ``events`` (structured, with
+    ``label``), ``voxel`` (H x W x 10 float32, EVSnow layout) and ``meta`` (the dict of
+    ``meta/<name>.json``).
+
+    With ``epoch=0`` every array and the meta equal what ``snowkey generate`` writes for
+    that sample; another epoch redraws augmentation, placement, haze and lighting from
+    (recipe seed, epoch, sequence) for the same backgrounds, frames and snow clips.
+
+    ``cache``: the folder in the role of ``generate --out`` for synthetic scenes and the
+    ONNX depth cache (default ``$XDG_CACHE_HOME/snowkey/<name>-<hash>``); pass a dataset
+    folder ``generate`` wrote to reuse its scenes. ``hashes``: fill ``meta["hashes"]`` as
+    generate does (encodes the files in a temporary folder; ``False`` is faster and leaves
+    it empty). ``threads``: Rust threads per process. Picklable; safe in forked and
+    spawned workers (the native state is rebuilt in a new process).
+    """
+
+    def __init__(
+        self,
+        recipe: Union["_native.Recipe", PathLike],
+        split: str,
+        *,
+        epoch: int = 0,
+        cache: Optional[PathLike] = None,
+        hashes: bool = True,
+        threads: int = 1,
+    ) -> None:
+        self.recipe = recipe if isinstance(recipe, _native.Recipe) else _native.Recipe(os.fspath(recipe))
+        self.split = split
+        if epoch < 0:
+            raise ValueError(f"epoch = {epoch}: must be >= 0")
+        self.epoch = int(epoch)
+        self.cache = os.fspath(cache) if cache is not None else _default_cache(self.recipe)
+        self.hashes = bool(hashes)
+        self.threads = int(threads)
+        self._native: Optional[_native.NativeDataset] = None
+        self._pid: Optional[int] = None
+        self._len = len(self._get_native())
+
+    def _get_native(self) -> "_native.NativeDataset":
+        if self._native is None or self._pid != os.getpid():
+            os.makedirs(self.cache, exist_ok=True)
+            self._native = _native.NativeDataset(self.recipe, self.split, self.cache, threads=self.threads)
+            self._pid = os.getpid()
+        return self._native
+
+    def set_epoch(self, epoch: int) -> None:
+        """Draw another epoch from now on (e.g. at the start of each training epoch)."""
+        if epoch < 0:
+            raise ValueError(f"epoch = {epoch}: must be >= 0")
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return self._len
+
+    def names(self) -> List[Tuple[str, str]]:
+        """(sequence, sample name) of every index."""
+        return list(self._get_native().names())
+
+    def __getitem__(self, index: int) -> Dict[str, Any]:
+        if not isinstance(index, (int, np.integer)):
+            raise TypeError(f"Dataset indices are integers, not {type(index).__name__}")
+        i = int(index)
+        n = self._len
+        if i < 0:
+            i += n
+        if not 0 <= i < n:
+            raise IndexError(f"index {index} is out of range: split `{self.split}` has {n} samples")
+        d = self._get_native().get(i, self.epoch, self.hashes)
+        d["meta"] = json.loads(d["meta"])
+        if self.epoch != 0:
+            d["meta"]["epoch"] = self.epoch
+        return d
+
+    def __getstate__(self) -> Dict[str, Any]:
+        return {
+            "recipe": os.fspath(self.recipe.path),
+            "split": self.split,
+            "epoch": self.epoch,
+            "cache": self.cache,
+            "hashes": self.hashes,
+            "threads": self.threads,
+            "len": self._len,
+        }
+
+    def __setstate__(self, s: Dict[str, Any]) -> None:
+        self.recipe = _native.Recipe(s["recipe"])
+        self.split = s["split"]
+        self.epoch = s["epoch"]
+        self.cache = s["cache"]
+        self.hashes = s["hashes"]
+        self.threads = s["threads"]
+        self._len = s["len"]
+        self._native = None
+        self._pid = None
+
+    def __repr__(self) -> str:
+        return f"Dataset({os.fspath(self.recipe.path)!r}, {self.split!r}, epoch={self.epoch}, len={self._len})"
+
+
+#: Rows at the bottom of the voxel grid EVSnow's loader zeroes (the car's hood).
+VOXEL_ZERO_BOTTOM_ROWS = 50
+
+
+def evsnow_tensors(sample: Dict[str, Any]) -> Tuple[np.ndarray, np.ndarray]:
+    """EVSnow's network input (13 x H x W float32: the masked image normalised by its own
+    mean and std, then the 10 voxel bins with non-zero cells normalised to zero mean and
+    unit std and the bottom 50 rows zeroed) and target (3 x H x W float32, the ground
+    truth in [0, 1]), as its loader builds them. ``sample`` is a :class:`Dataset` item or
+    any dict with ``masked_image``, ``gt_image`` and ``voxel``."""
+    img = np.asarray(sample["masked_image"], dtype=np.float32) / 255.0
+    std = float(img.std())
+    img = (img - float(img.mean())) / (std if std > 0 else 1.0)
+    vox = np.array(sample["voxel"], dtype=np.float32, copy=True)
+    nz = vox != 0
+    if nz.any():
+        vals = vox[nz]
+        m, s = float(vals.mean()), float(vals.std())
+        vox[nz] = (vals - m) / (s if s > 0 else 1.0)
+    vox[-VOXEL_ZERO_BOTTOM_ROWS:, :, :] = 0.0
+    x = np.concatenate([img.transpose(2, 0, 1), vox.transpose(2, 0, 1)], axis=0)
+    y = (np.asarray(sample["gt_image"], dtype=np.float32) / 255.0).transpose(2, 0, 1)
+    return np.ascontiguousarray(x, dtype=np.float32), np.ascontiguousarray(y, dtype=np.float32)
