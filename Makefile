@@ -17,7 +17,7 @@ DEMO_OUT ?= demo-out
 SNOWKEY_FIXTURES ?= $(firstword $(foreach d,$(CURDIR)/../shared/fixtures $(CURDIR)/../../shared/fixtures /work/shared/fixtures,$(if $(wildcard $(d)/README.md),$(abspath $(d)))))
 export SNOWKEY_FIXTURES
 
-.PHONY: setup apt venv build demo test test-rust test-python lint bench fuzz clean models
+.PHONY: setup apt venv build demo test test-rust test-python test-python-pkg python lint bench fuzz clean models
 
 setup: apt venv
 
@@ -63,7 +63,18 @@ test-python: setup models
 	cargo build
 	ORT_DYLIB_PATH="$(ORT_LIB)" SNOWKEY_BIN=$(abspath target/debug/snowkey) $(PY) -m pytest -q py/tests
 
-test: lint test-rust test-python
+test: lint test-rust test-python test-python-pkg
+
+# The Python package (docs/python.md): an abi3 wheel built by maturin from python/ (the
+# release profile, reusing the library `cargo build --release` compiled), installed into .venv.
+WHEEL_DIR := target/wheels
+python: setup
+	$(VENV)/bin/maturin build --release --out $(WHEEL_DIR)
+	$(PIP) install -q --force-reinstall --no-deps $$(ls -t $(WHEEL_DIR)/snowkey-*.whl | head -n 1)
+
+test-python-pkg: python build
+	cargo clippy --release -p snowkey-python -- -D warnings
+	SNOWKEY_BIN=$(abspath target/release/snowkey) $(PY) -m pytest -q python/tests
 
 bench: setup models/vit_dpt_like.onnx
 	ORT_DYLIB_PATH="$(ORT_LIB)" cargo bench

@@ -35,7 +35,8 @@ class Dataset:
     ONNX depth cache (default ``$XDG_CACHE_HOME/snowkey/<name>-<hash>``); pass a dataset
     folder ``generate`` wrote to reuse its scenes. ``hashes``: fill ``meta["hashes"]`` as
     generate does (encodes the files in a temporary folder; ``False`` is faster and leaves
-    it empty). ``threads``: Rust threads per process. Picklable; safe in forked and
+    it empty). ``threads``: Rust threads per process. ``prepare``: generate the split's
+    synthetic scenes now (else on first use of each). Picklable; safe in forked and
     spawned workers (the native state is rebuilt in a new process).
     """
 
@@ -48,6 +49,7 @@ class Dataset:
         cache: Optional[PathLike] = None,
         hashes: bool = True,
         threads: int = 1,
+        prepare: bool = True,
     ) -> None:
         self.recipe = recipe if isinstance(recipe, _native.Recipe) else _native.Recipe(os.fspath(recipe))
         self.split = split
@@ -59,12 +61,13 @@ class Dataset:
         self.threads = int(threads)
         self._native: Optional[_native.NativeDataset] = None
         self._pid: Optional[int] = None
-        self._len = len(self._get_native())
+        self._len = len(self._get_native(prepare))
 
-    def _get_native(self) -> "_native.NativeDataset":
+    def _get_native(self, prepare: bool = False) -> "_native.NativeDataset":
         if self._native is None or self._pid != os.getpid():
             os.makedirs(self.cache, exist_ok=True)
-            self._native = _native.NativeDataset(self.recipe, self.split, self.cache, threads=self.threads)
+            self._native = _native.NativeDataset(self.recipe, self.split, self.cache,
+                                                 threads=self.threads, prepare=prepare)
             self._pid = os.getpid()
         return self._native
 

@@ -201,7 +201,7 @@ impl NativeDataset {
     /// `cache`: the folder in the role of `generate --out` (synthetic scenes, depth cache).
     /// `workers`: concurrent callers expected (ONNX depth sessions).
     #[new]
-    #[pyo3(signature = (recipe, split, cache, threads=1, workers=1, prepare_jobs=1))]
+    #[pyo3(signature = (recipe, split, cache, threads=1, workers=1, prepare=true))]
     fn new(
         py: Python<'_>,
         recipe: &Recipe,
@@ -209,7 +209,7 @@ impl NativeDataset {
         cache: PathBuf,
         threads: usize,
         workers: usize,
-        prepare_jobs: usize,
+        prepare: bool,
     ) -> PyResult<Self> {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads.max(1))
@@ -221,7 +221,9 @@ impl NativeDataset {
             let planned = Planned::try_new(r, |r| OnDemand::new(r, &cache, workers.max(1)))?;
             let od = planned.borrow_dependent();
             let len = od.samples(&sp)?.len();
-            od.prepare(&sp, prepare_jobs)?;
+            if prepare {
+                od.prepare(&sp, threads)?;
+            }
             Ok((planned, len))
         })?;
         Ok(Self {
