@@ -5,6 +5,7 @@
 use numpy::{Element, PyArray1, PyArrayDescr, PyArrayDescrMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
+use numpy::ndarray::ArrayView1;
 use snowkey::events::Events;
 
 /// One event without a label (the layout of `snowkey.EVENT_DTYPE`).
@@ -131,6 +132,7 @@ impl Interleaved {
 /// Events taken from the four field arrays the Python side passes (field views of a
 /// structured array, any strides): one copy into the library's columns.
 #[derive(FromPyObject)]
+#[pyo3(from_item_all)]
 pub struct Columns<'py> {
     pub x: PyReadonlyArray1<'py, u16>,
     pub y: PyReadonlyArray1<'py, u16>,
@@ -138,15 +140,37 @@ pub struct Columns<'py> {
     pub p: PyReadonlyArray1<'py, u8>,
 }
 
+/// Views of the columns, usable with the GIL released.
+pub struct Views<'a> {
+    x: ArrayView1<'a, u16>,
+    y: ArrayView1<'a, u16>,
+    t: ArrayView1<'a, i64>,
+    p: ArrayView1<'a, u8>,
+}
+
 impl Columns<'_> {
+    pub fn views(&self) -> Views<'_> {
+        Views {
+            x: self.x.as_array(),
+            y: self.y.as_array(),
+            t: self.t.as_array(),
+            p: self.p.as_array(),
+        }
+    }
+
     pub fn to_events(&self) -> crate::errors::Result<Events> {
-        let col = |a: numpy::ndarray::ArrayView1<'_, u16>| a.iter().copied().collect::<Vec<_>>();
-        let ev = Events::from_arrays(
-            col(self.x.as_array()),
-            col(self.y.as_array()),
-            self.t.as_array().iter().copied().collect(),
-            self.p.as_array().iter().copied().collect(),
-        )?;
-        Ok(ev)
+        self.views().to_events()
+    }
+}
+
+impl Views<'_> {
+    /// The one copy into the library's columns.
+    pub fn to_events(&self) -> crate::errors::Result<Events> {
+        Ok(Events::from_arrays(
+            self.x.to_vec(),
+            self.y.to_vec(),
+            self.t.to_vec(),
+            self.p.to_vec(),
+        )?)
     }
 }

@@ -103,14 +103,15 @@ pub fn composite<'py>(
         refractory_us,
         thinning: keep.is_some().then(|| ThinningKey::new(seed, sequence, sample)),
     };
-    let bg = background.to_events()?;
-    let sn = snow.to_events()?;
+    let (bgv, snv) = (background.views(), snow.views());
     if let Some((t0, t1)) = exposure {
         if t1 <= t0 {
             return Err(value(format!("exposure ({t0}, {t1}): expected (t0_us, t1_us) with t1 > t0")).into());
         }
     }
     let (ev, counts, matte) = guarded(py, move || {
+        let bg = bgv.to_events()?;
+        let sn = snv.to_events()?;
         params.validate()?;
         let frame = Frame {
             size,

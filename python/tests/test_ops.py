@@ -1,5 +1,6 @@
 """composite / coverage / voxel_grid / haze / snowy / augment against the CLI and the
 generated dataset."""
+import os
 import threading
 import time
 
@@ -106,14 +107,30 @@ def test_composite_releases_the_gil(inputs):
     lum = inputs["lum"]
     call = lambda: snowkey.composite(bg, snow, lum, 0.6)
     call()
+    # While a composite runs in another thread, Python code keeps running (it could not if
+    # the call held the GIL): the main thread's loop rate stays near its rate next to a
+    # thread that sleeps (which releases the GIL); a GIL-holding call would stop it.
+    def rate_next_to(target):
+        th = threading.Thread(target=target)
+        t = time.perf_counter()
+        th.start()
+        k = 0
+        while th.is_alive():
+            k += 1
+        return k / (time.perf_counter() - t)
+    base = rate_next_to(lambda: time.sleep(0.5))
+    rate = rate_next_to(call)
+    assert rate > 0.25 * base, (rate, base)
+    # Two calls in two threads against one after the other (needs two idle cores: the
+    # figure is only meaningful on an otherwise idle machine, see docs/performance.md).
     best1 = min(_timed(call) for _ in range(2))
     def two():
         ts = [threading.Thread(target=call) for _ in range(2)]
         [t.start() for t in ts]
         [t.join() for t in ts]
     best2 = min(_timed(two) for _ in range(2))
-    # Serialised by the GIL, two calls would take 2x one; in parallel about 1x (2 cores, shared).
-    assert best2 < 1.7 * best1, (best1, best2)
+    if os.getloadavg()[0] < 1.0:
+        assert best2 < 1.6 * best1, (best1, best2)
 
 
 def _timed(f):
