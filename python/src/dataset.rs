@@ -128,7 +128,10 @@ pub fn generate<'py>(
     }
     let shard = match shard {
         Some((i, n)) if n == 0 || i >= n => {
-            return Err(value(format!("shard ({i}, {n}): expected (index, count) with index < count")).into())
+            return Err(value(format!(
+                "shard ({i}, {n}): expected (index, count) with index < count"
+            ))
+            .into())
         }
         Some((index, count)) => Some(ShardRef { index, count }),
         None => None,
@@ -168,7 +171,14 @@ pub fn generate<'py>(
     let f: Vec<(String, String, String, String)> = report
         .failures
         .iter()
-        .map(|f| (f.split.clone(), f.sequence.clone(), f.name.clone(), f.error.clone()))
+        .map(|f| {
+            (
+                f.split.clone(),
+                f.sequence.clone(),
+                f.name.clone(),
+                f.error.clone(),
+            )
+        })
         .collect();
     d.set_item("failures", f)?;
     d.set_item("manifest", report.manifest)?;
@@ -251,7 +261,13 @@ impl NativeDataset {
 
     /// Sample `index` at `epoch` as a dict of arrays (+ `meta` as JSON text).
     #[pyo3(signature = (index, epoch, hashes))]
-    fn get<'py>(&self, py: Python<'py>, index: usize, epoch: u64, hashes: bool) -> PyResult<Bound<'py, PyDict>> {
+    fn get<'py>(
+        &self,
+        py: Python<'py>,
+        index: usize,
+        epoch: u64,
+        hashes: bool,
+    ) -> PyResult<Bound<'py, PyDict>> {
         let od = self.planned.borrow_dependent();
         let split = self.split.as_str();
         let pool = &self.pool;
@@ -262,12 +278,21 @@ impl NativeDataset {
         })?;
         let (w, h) = (s.size.width as usize, s.size.height as usize);
         let d = PyDict::new(py);
-        d.set_item("masked_image", PyArray1::from_vec(py, s.snowy).reshape([h, w, 3])?)?;
+        d.set_item(
+            "masked_image",
+            PyArray1::from_vec(py, s.snowy).reshape([h, w, 3])?,
+        )?;
         d.set_item("gt_image", PyArray1::from_vec(py, s.gt).reshape([h, w, 3])?)?;
-        d.set_item("haze_image", PyArray1::from_vec(py, s.haze).reshape([h, w, 3])?)?;
+        d.set_item(
+            "haze_image",
+            PyArray1::from_vec(py, s.haze).reshape([h, w, 3])?,
+        )?;
         d.set_item("mask", PyArray1::from_vec(py, s.mask).reshape([h, w])?)?;
         d.set_item("depth", PyArray1::from_vec(py, s.depth).reshape([h, w])?)?;
-        d.set_item("events", Interleaved::new(&s.events, Some(&s.labels)).into_py(py))?;
+        d.set_item(
+            "events",
+            Interleaved::new(&s.events, Some(&s.labels)).into_py(py),
+        )?;
         if let Some(v) = s.voxel {
             let b = snowkey::dataset::voxel::BINS;
             d.set_item("voxel", PyArray1::from_vec(py, v).reshape([h, w, b])?)?;

@@ -2,10 +2,10 @@
 //! the compositor produced them, `label` u8. Every field is aligned (item size 16), so
 //! field views (`ev["t"]`) are ordinary aligned numpy arrays.
 
+use numpy::ndarray::ArrayView1;
 use numpy::{Element, PyArray1, PyArrayDescr, PyArrayDescrMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
-use numpy::ndarray::ArrayView1;
 use snowkey::events::Events;
 
 /// One event without a label (the layout of `snowkey.EVENT_DTYPE`).
@@ -44,7 +44,10 @@ fn descr<'py>(py: Python<'py>, with_label: bool) -> PyResult<Bound<'py, PyArrayD
         d.set_item("offsets", [0, 2, 8, 4])?;
     }
     d.set_item("itemsize", 16)?;
-    Ok(np.getattr("dtype")?.call1((d,))?.cast_into::<PyArrayDescr>()?)
+    Ok(np
+        .getattr("dtype")?
+        .call1((d,))?
+        .cast_into::<PyArrayDescr>()?)
 }
 
 static EVENT: PyOnceLock<Py<PyArrayDescr>> = PyOnceLock::new();

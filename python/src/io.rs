@@ -20,7 +20,10 @@ fn size_of(width: Option<u16>, height: Option<u16>) -> Result<Option<SensorSize>
 }
 
 fn span(t0: Option<i64>, t1: Option<i64>) -> Result<(Micros, Micros)> {
-    let (a, b) = (Micros(t0.unwrap_or(i64::MIN)), Micros(t1.unwrap_or(i64::MAX)));
+    let (a, b) = (
+        Micros(t0.unwrap_or(i64::MIN)),
+        Micros(t1.unwrap_or(i64::MAX)),
+    );
     if b < a {
         return Err(value(format!(
             "t1_us {} is before t0_us {}: the window is [t0_us, t1_us)",
@@ -75,7 +78,13 @@ fn read(path: &Path, t: (Micros, Micros), size: Option<SensorSize>) -> Result<Re
     Ok((all, None, src.sensor_size()))
 }
 
-fn cut(ev: Events, labels: Option<Vec<u8>>, size: Option<SensorSize>, t: (Micros, Micros), windowed: bool) -> Read {
+fn cut(
+    ev: Events,
+    labels: Option<Vec<u8>>,
+    size: Option<SensorSize>,
+    t: (Micros, Micros),
+    windowed: bool,
+) -> Read {
     if !windowed {
         return (ev, labels, size);
     }
@@ -94,7 +103,7 @@ pub fn read_events<'py>(
     t1_us: Option<i64>,
     width: Option<u16>,
     height: Option<u16>,
-) -> PyResult<(Bound<'py, PyAny>, Option<(u16, u16)>)> {
+) -> PyResult<(Bound<'py, PyAny>, Size)> {
     let size = size_of(width, height)?;
     let t = span(t0_us, t1_us)?;
     let (ev, sz) = guarded(py, || {
@@ -103,6 +112,12 @@ pub fn read_events<'py>(
     })?;
     Ok((ev.into_py(py), sz.map(|s| (s.width, s.height))))
 }
+
+/// One window of `iter_events`: its start (µs) and its events.
+type Window<'py> = (i64, Bound<'py, PyAny>);
+
+/// A sensor size (width, height), if known.
+type Size = Option<(u16, u16)>;
 
 /// Streams a file window by window (`iter_events`): yields `(t0_us, events)` for every
 /// window `[t0_us, t0_us + window_us)` from the first event's window to the last.
@@ -159,7 +174,10 @@ impl EventIter {
         slf
     }
 
-    fn __next__<'py>(mut slf: PyRefMut<'py, Self>, py: Python<'py>) -> PyResult<Option<(i64, Bound<'py, PyAny>)>> {
+    fn __next__<'py>(
+        mut slf: PyRefMut<'py, Self>,
+        py: Python<'py>,
+    ) -> PyResult<Option<Window<'py>>> {
         let this = &mut *slf;
         let r = guarded(py, || this.step())?;
         Ok(r.map(|(t0, ev)| (t0, Interleaved::new(&ev, None).into_py(py))))
@@ -225,7 +243,12 @@ pub fn write_events(
     let labels: Option<Vec<u8>> = label.map(|l| l.as_array().to_vec());
     if let Some(l) = &labels {
         if l.len() != ev.len() {
-            return Err(value(format!("label has {} values for {} events", l.len(), ev.len())).into());
+            return Err(value(format!(
+                "label has {} values for {} events",
+                l.len(),
+                ev.len()
+            ))
+            .into());
         }
     }
     let size = SensorSize::new(width, height);
@@ -238,7 +261,11 @@ pub fn write_events(
             Some(name) => Format::ALL
                 .into_iter()
                 .find(|f| f.name() == name)
-                .ok_or_else(|| value(format!("layout `{name}`: use dsec, evsnow, evt3, evt2, dat, csv, npy or npz")))?,
+                .ok_or_else(|| {
+                    value(format!(
+                        "layout `{name}`: use dsec, evsnow, evt3, evt2, dat, csv, npy or npz"
+                    ))
+                })?,
         };
         match format {
             Format::DsecH5 => {
@@ -254,7 +281,10 @@ pub fn write_events(
             Format::EvsnowH5 => skio::evsnow_h5::write_evsnow_h5(&path, &ev, labels.as_deref())?,
             f => {
                 if labels.is_some() {
-                    return Err(value(format!("layout `{}` has no labels; write dsec or evsnow", f.name())));
+                    return Err(value(format!(
+                        "layout `{}` has no labels; write dsec or evsnow",
+                        f.name()
+                    )));
                 }
                 let mut s = skio::create_sink(&path, Some(f), size)?;
                 s.write(&ev)?;
@@ -303,7 +333,12 @@ impl DsecSequence {
     /// Frame `i` (rectified RGB, H x W x 3 uint8), or warped into the event camera's
     /// rectified frame (camRect0) as `generate` does with `event_view=True`.
     #[pyo3(signature = (i, *, event_view=false))]
-    fn frame<'py>(&self, py: Python<'py>, i: usize, event_view: bool) -> PyResult<Bound<'py, PyAny>> {
+    fn frame<'py>(
+        &self,
+        py: Python<'py>,
+        i: usize,
+        event_view: bool,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let path = self.seq.frames.get(i).cloned().ok_or_else(|| {
             value(format!(
                 "{}: frame {i} is out of range ({} frames)",
@@ -317,12 +352,21 @@ impl DsecSequence {
         let (w, h, px) = guarded(py, move || {
             let img = skio::images::read_rgb(&path)?;
             let img = if event_view {
-                let cal = cal.ok_or_else(|| value(format!("{}: no calibration/cam_to_cam.yaml", root.display())))?;
+                let cal = cal.ok_or_else(|| {
+                    value(format!(
+                        "{}: no calibration/cam_to_cam.yaml",
+                        root.display()
+                    ))
+                })?;
                 let c = snowkey::calib::CamToCam::from_file(&cal)?;
                 let hm = snowkey::calib::event_view_homography(&c)?;
                 let _ = rect;
                 let size = dsec::DSEC_SENSOR;
-                snowkey::calib::warp_to_event_view(&img, &hm, (size.width as usize, size.height as usize))
+                snowkey::calib::warp_to_event_view(
+                    &img,
+                    &hm,
+                    (size.width as usize, size.height as usize),
+                )
             } else {
                 img
             };
@@ -355,7 +399,12 @@ impl DsecSequence {
     /// Exposure `[start, end]` per frame (µs), shape (N, 2).
     #[getter]
     fn exposures<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let v: Vec<i64> = self.seq.exposures.iter().flat_map(|e| [e.start.0, e.end.0]).collect();
+        let v: Vec<i64> = self
+            .seq
+            .exposures
+            .iter()
+            .flat_map(|e| [e.start.0, e.end.0])
+            .collect();
         let n = self.seq.exposures.len();
         Ok(PyArray1::from_vec(py, v).reshape([n, 2])?.into_any())
     }
@@ -368,10 +417,12 @@ impl DsecSequence {
         };
         let text = std::fs::read_to_string(p)
             .map_err(|e| crate::errors::Error::from(skio::IoError::os(p, e)))?;
-        let v: serde_yaml::Value = serde_yaml::from_str(&text)
-            .map_err(|e| value(format!("{}: {e}", p.display())))?;
+        let v: serde_yaml::Value =
+            serde_yaml::from_str(&text).map_err(|e| value(format!("{}: {e}", p.display())))?;
         let json = serde_json::to_string(&v).map_err(|e| value(format!("{}: {e}", p.display())))?;
-        Ok(Some(py.import("json")?.call_method1("loads", (json,))?.unbind()))
+        Ok(Some(
+            py.import("json")?.call_method1("loads", (json,))?.unbind(),
+        ))
     }
 
     /// The rectify map (`rectify_map.h5`), shape (H, W, 2) float32.
@@ -384,6 +435,10 @@ impl DsecSequence {
     }
 
     fn __repr__(&self) -> String {
-        format!("DsecSequence({:?}, frames={})", self.seq.root, self.seq.frames.len())
+        format!(
+            "DsecSequence({:?}, frames={})",
+            self.seq.root,
+            self.seq.frames.len()
+        )
     }
 }

@@ -24,7 +24,9 @@ fn event_dtypes(py: Python<'_>) -> (Bound<'_, PyArrayDescr>, Bound<'_, PyArrayDe
 /// Panics inside a call (test hook for the RuntimeError mapping).
 #[pyfunction]
 fn _panic_for_test(py: Python<'_>) -> PyResult<()> {
-    errors::guarded(py, || -> errors::Result<()> { panic!("test panic from snowkey._native") })
+    errors::guarded(py, || -> errors::Result<()> {
+        panic!("test panic from snowkey._native")
+    })
 }
 
 #[pymodule]

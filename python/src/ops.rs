@@ -19,7 +19,9 @@ fn plane(a: &PyReadonlyArray2<'_, f64>) -> (usize, usize, Vec<f64>) {
 fn sensor(w: usize, h: usize, what: &str) -> Result<SensorSize> {
     match (u16::try_from(w), u16::try_from(h)) {
         (Ok(w), Ok(h)) => Ok(SensorSize::new(w, h)),
-        _ => Err(value(format!("{what}: {w} x {h} is larger than a sensor can be (65535 x 65535 at most)"))),
+        _ => Err(value(format!(
+            "{what}: {w} x {h} is larger than a sensor can be (65535 x 65535 at most)"
+        ))),
     }
 }
 
@@ -27,16 +29,30 @@ fn rgb(a: &PyReadonlyArray3<'_, f64>, what: &str) -> Result<Rgb> {
     let v = a.as_array();
     let (h, w, c) = v.dim();
     if c != 3 {
-        return Err(value(format!("{what}: shape ({h}, {w}, {c}); expected (H, W, 3)")));
+        return Err(value(format!(
+            "{what}: shape ({h}, {w}, {c}); expected (H, W, 3)"
+        )));
     }
-    let planes = [0, 1, 2].map(|k| v.index_axis(numpy::ndarray::Axis(2), k).iter().copied().collect());
+    let planes = [0, 1, 2].map(|k| {
+        v.index_axis(numpy::ndarray::Axis(2), k)
+            .iter()
+            .copied()
+            .collect()
+    });
     Ok(Rgb::from_planes(w, h, planes).expect("planes of the array's size"))
 }
 
 fn rgb_out<'py>(py: Python<'py>, img: &Rgb) -> PyResult<Bound<'py, PyAny>> {
     let [r, g, b] = &img.planes;
-    let v: Vec<f64> = r.iter().zip(g).zip(b).flat_map(|((r, g), b)| [*r, *g, *b]).collect();
-    Ok(PyArray1::from_vec(py, v).reshape([img.height, img.width, 3])?.into_any())
+    let v: Vec<f64> = r
+        .iter()
+        .zip(g)
+        .zip(b)
+        .flat_map(|((r, g), b)| [*r, *g, *b])
+        .collect();
+    Ok(PyArray1::from_vec(py, v)
+        .reshape([img.height, img.width, 3])?
+        .into_any())
 }
 
 /// Counts as a dict.
@@ -81,13 +97,19 @@ pub fn composite<'py>(
     let size = sensor(w, h, "luminance")?;
     let (bw, bh, bright) = plane(&brightness);
     if (bw, bh) != (w, h) {
-        return Err(value(format!("brightness is {bw} x {bh} but the luminance is {w} x {h}")).into());
+        return Err(value(format!(
+            "brightness is {bw} x {bh} but the luminance is {w} x {h}"
+        ))
+        .into());
     }
     let keep = match &keep_probability {
         Some(k) => {
             let (kw, kh, kv) = plane(k);
             if (kw, kh) != (w, h) {
-                return Err(value(format!("keep_probability is {kw} x {kh} but the luminance is {w} x {h}")).into());
+                return Err(value(format!(
+                    "keep_probability is {kw} x {kh} but the luminance is {w} x {h}"
+                ))
+                .into());
             }
             Some(kv)
         }
@@ -101,12 +123,17 @@ pub fn composite<'py>(
         blend: blend.parse().map_err(value)?,
         polarity: polarity.parse().map_err(value)?,
         refractory_us,
-        thinning: keep.is_some().then(|| ThinningKey::new(seed, sequence, sample)),
+        thinning: keep
+            .is_some()
+            .then(|| ThinningKey::new(seed, sequence, sample)),
     };
     let (bgv, snv) = (background.views(), snow.views());
     if let Some((t0, t1)) = exposure {
         if t1 <= t0 {
-            return Err(value(format!("exposure ({t0}, {t1}): expected (t0_us, t1_us) with t1 > t0")).into());
+            return Err(value(format!(
+                "exposure ({t0}, {t1}): expected (t0_us, t1_us) with t1 > t0"
+            ))
+            .into());
         }
     }
     let (ev, counts, matte) = guarded(py, move || {
@@ -122,12 +149,22 @@ pub fn composite<'py>(
         let out = comp::composite(&bg, &sn, &frame, &params)?;
         let matte = match exposure {
             Some((t0, t1)) => Some(
-                snowkey::render::coverage_matte(&sn, size, Micros(t0), Micros(t1), params.presence())?
-                    .to_u16(),
+                snowkey::render::coverage_matte(
+                    &sn,
+                    size,
+                    Micros(t0),
+                    Micros(t1),
+                    params.presence(),
+                )?
+                .to_u16(),
             ),
             None => None,
         };
-        Ok((Interleaved::new(&out.events, Some(&out.labels)), out.counts, matte))
+        Ok((
+            Interleaved::new(&out.events, Some(&out.labels)),
+            out.counts,
+            matte,
+        ))
     })?;
     let ev = ev.into_py(py);
     let c = counts_dict(py, &counts)?;
@@ -168,12 +205,22 @@ pub fn coverage<'py>(
     let m = guarded(py, move || {
         p.validate()?;
         ev.validate(size)?;
-        Ok(snowkey::render::coverage_matte(&ev, size, Micros(t0_us), Micros(t1_us), p.presence())?)
+        Ok(snowkey::render::coverage_matte(
+            &ev,
+            size,
+            Micros(t0_us),
+            Micros(t1_us),
+            p.presence(),
+        )?)
     })?;
     Ok(if as_u16 {
-        PyArray1::from_vec(py, m.to_u16()).reshape([h, w])?.into_any()
+        PyArray1::from_vec(py, m.to_u16())
+            .reshape([h, w])?
+            .into_any()
     } else {
-        PyArray1::from_vec(py, m.coverage()).reshape([h, w])?.into_any()
+        PyArray1::from_vec(py, m.coverage())
+            .reshape([h, w])?
+            .into_any()
     })
 }
 
@@ -210,7 +257,11 @@ pub fn haze<'py>(
     let d = depth.as_array();
     let (h, w) = d.dim();
     if (w, h) != (img.width, img.height) {
-        return Err(value(format!("depth is {w} x {h} but the image is {} x {}", img.width, img.height)).into());
+        return Err(value(format!(
+            "depth is {w} x {h} but the image is {} x {}",
+            img.width, img.height
+        ))
+        .into());
     }
     let dv: Vec<f32> = d.iter().copied().collect();
     let out = guarded(py, move || Ok(snowkey::render::haze(&img, &dv, a, beta)?))?;
@@ -230,12 +281,22 @@ pub fn snowy<'py>(
     let img = rgb(&hazy, "hazy")?;
     let (mw, mh, c) = plane(&matte);
     if (mw, mh) != (img.width, img.height) {
-        return Err(value(format!("matte is {mw} x {mh} but the image is {} x {}", img.width, img.height)).into());
+        return Err(value(format!(
+            "matte is {mw} x {mh} but the image is {} x {}",
+            img.width, img.height
+        ))
+        .into());
     }
     let (bw, bh, b) = plane(&brightness);
-    let b = Grey { width: bw, height: bh, data: b };
+    let b = Grey {
+        width: bw,
+        height: bh,
+        data: b,
+    };
     let blend: comp::Blend = blend.parse().map_err(value)?;
-    let out = guarded(py, move || Ok(snowkey::render::snowy(&img, &c, &b, alpha, blend)?))?;
+    let out = guarded(py, move || {
+        Ok(snowkey::render::snowy(&img, &c, &b, alpha, blend)?)
+    })?;
     rgb_out(py, &out)
 }
 
@@ -274,7 +335,10 @@ pub fn augment<'py>(
     let out = guarded(py, move || {
         aug.validate()?;
         ev.validate_sorted()?;
-        Ok(Interleaved::new(&snowkey::augment::apply(&ev, s, d, &aug, t_seq_us), None))
+        Ok(Interleaved::new(
+            &snowkey::augment::apply(&ev, s, d, &aug, t_seq_us),
+            None,
+        ))
     })?;
     Ok(out.into_py(py))
 }

@@ -127,6 +127,7 @@ impl<'a> OnDemand<'a> {
             };
             &redrawn
         };
+        self.sources.prepare(&seq.background)?;
         let job = SampleJob {
             sources: &self.sources,
             seq,
