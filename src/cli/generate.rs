@@ -142,6 +142,10 @@ impl Drawer {
                     None => {}
                 }
             }
+            Progress::Warning(w) => match &self.bar {
+                Some(b) => b.suspend(|| eprintln!("warning: {w}")),
+                None => eprintln!("warning: {w}"),
+            },
             Progress::Finishing(what) => match &self.bar {
                 Some(b) => b.set_message(format!("writing {what}")),
                 None => eprintln!("writing {what}"),

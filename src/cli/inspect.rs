@@ -1,9 +1,10 @@
 //! `snowkey inspect PATH [--json] [--format F]`: summarise an event file or a DSEC
-//! sequence folder.
+//! sequence folder (a folder also gets its day / night lighting as `auto` classifies it).
 
 use anyhow::{bail, Context};
 use snowkey::io::dsec::report::{self, InspectReport};
 use snowkey::io::{open_events, Format, OpenOptions};
+use snowkey::pipeline::lighting::{self, AutoLighting};
 use snowkey::SensorSize;
 use std::path::PathBuf;
 
@@ -24,16 +25,72 @@ pub struct Args {
     /// Sensor height for formats that declare none.
     #[arg(long)]
     pub height: Option<u16>,
+    /// DSEC sequence folder: the threshold of the day / night classification (the
+    /// recipe's `[lighting] auto_threshold`).
+    #[arg(long, value_name = "T", default_value_t = snowkey::recipe::lighting::AUTO_THRESHOLD)]
+    pub auto_threshold: f64,
+}
+
+/// The report with, for a DSEC sequence folder, `auto`'s lighting classification.
+#[derive(serde::Serialize)]
+struct Full {
+    #[serde(flatten)]
+    report: InspectReport,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    lighting: Option<AutoLighting>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let r = build(&args)?;
+    if !(args.auto_threshold > 0.0 && args.auto_threshold < 1.0) {
+        bail!(
+            "--auto-threshold must be in (0, 1), got {}",
+            args.auto_threshold
+        );
+    }
+    let report = build(&args)?;
+    let lighting = match &report.sequence {
+        Some(_) => sequence_lighting(&args)?,
+        None => None,
+    };
+    let r = Full { report, lighting };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
     } else {
-        print!("{}", text(&r));
+        print!("{}", text(&r.report));
+        if r.report.sequence.is_some() {
+            println!("{:<12}{}", "lighting", lighting_text(r.lighting.as_ref()));
+        }
     }
     Ok(())
+}
+
+/// `auto`'s classification of a sequence folder; `None` when it has no frames.
+fn sequence_lighting(args: &Args) -> anyhow::Result<Option<AutoLighting>> {
+    let seq = snowkey::io::dsec::DsecSequence::open(&args.path)?;
+    if seq.frames.is_empty() {
+        return Ok(None);
+    }
+    Ok(Some(lighting::classify_sequence(&seq, args.auto_threshold)?))
+}
+
+fn lighting_text(l: Option<&AutoLighting>) -> String {
+    let Some(l) = l else {
+        return "- (no frames to classify)".into();
+    };
+    let frames: Vec<String> = l
+        .frames
+        .iter()
+        .zip(&l.frame_values)
+        .map(|(i, v)| format!("{i}: {v:.3}"))
+        .collect();
+    format!(
+        "{} (auto: upper-half median luma {:.3} {} threshold {:.3}; frames {})",
+        l.lighting,
+        l.value,
+        if l.value < l.threshold { "<" } else { ">=" },
+        l.threshold,
+        frames.join(", ")
+    )
 }
 
 fn build(args: &Args) -> anyhow::Result<InspectReport> {

@@ -18,6 +18,9 @@ pub struct SampleMeta {
     pub haze: HazeMeta,
     pub snow: SnowMeta,
     pub lighting: String,
+    /// Why the sample has its lighting (absent in datasets of older snowkey versions).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lighting_basis: Option<LightingBasis>,
     pub composite: CompositeMeta,
     pub counts: CountsMeta,
     pub occluded_fraction: f64,
@@ -99,6 +102,29 @@ pub struct SnowMeta {
     /// the offset into the clip and the jitter (rotation in radians).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub augment: Option<crate::augment::SnowAugment>,
+}
+
+/// Where the lighting of a sample comes from: its background and the rule that decided.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LightingBasis {
+    /// The background sequence (DSEC folder name or synthetic scene name).
+    pub background: String,
+    /// `"auto"` (classified from the background's frames), `"table"`
+    /// (`[background.lighting]`), `"drawn"` (the `[lighting] mode` draw, a forced mode) or
+    /// `"scene"` (a synthetic scene's own lighting).
+    pub source: String,
+    /// What `auto` saw in the background (source `auto`, and `drawn` over DSEC).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub auto: Option<AutoLightingMeta>,
+}
+
+/// `auto`'s classification of a background: the lighting, the value it is based on (the
+/// median over a few frames of each frame's upper-half median luma) and the threshold.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AutoLightingMeta {
+    pub lighting: String,
+    pub value: f64,
+    pub threshold: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

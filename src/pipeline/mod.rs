@@ -4,6 +4,7 @@
 //! progress goes to a callback the CLI draws.
 
 pub mod clip;
+pub mod lighting;
 pub mod manifest;
 pub mod plan;
 mod run;
@@ -96,6 +97,9 @@ pub enum Progress {
     },
     /// A final step (manifest, stats).
     Finishing(String),
+    /// Something the user should know that does not stop the run (e.g. a forced lighting
+    /// mode that contradicts what `auto` sees); sent once per cause.
+    Warning(String),
 }
 
 /// Write `bytes` to `path` atomically (temp name in the same folder, then rename).

@@ -2,6 +2,7 @@
 //! the resolved recipe and the backgrounds' frame timestamps only (metadata, no event
 //! data), identical on every machine and for every shard.
 
+use super::lighting::{self, BackgroundLighting};
 use super::PipelineError;
 use crate::events::Micros;
 use crate::recipe::{seed, Background, Recipe, SnowClip};
@@ -55,11 +56,18 @@ pub struct SequencePlan {
     /// Last processed µs of the sequence (end of the last sample's range).
     pub t_end: Micros,
     pub samples: Vec<SamplePlan>,
+    /// Why the sequence has its lighting (the background's decision).
+    pub lighting: BackgroundLighting,
 }
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Plan {
     pub sequences: Vec<SequencePlan>,
+    /// The lighting decision of every background, in recipe order.
+    pub lighting: Vec<BackgroundLighting>,
+    /// Problems worth telling (a forced lighting mode that contradicts `auto`), one per
+    /// background at most.
+    pub warnings: Vec<String>,
 }
 
 impl Plan {
@@ -74,7 +82,10 @@ impl Plan {
 }
 
 /// Draw the sequence-level parameters of output sequence `name`.
-/// `night`: the background's own lighting (synthetic scenes), which then wins over the draw.
+/// `night`: the background's lighting when it is fixed (a synthetic scene's own, the
+/// `[background.lighting]` table or `auto`), which then wins over the `[lighting] mode` draw.
+/// `A` and `a_loc` follow the lighting: `[haze] A` / `[lighting] a_loc` by day,
+/// `night_A` / `night_a_loc` at night.
 pub fn draw_sequence(recipe: &Recipe, name: &str, night: Option<bool>) -> SeqDraw {
     let p = &recipe.params;
     let mut rng = seed::rng(recipe.seed, name, seed::SEQUENCE_LEVEL, "params");
@@ -92,7 +103,9 @@ pub fn draw_sequence(recipe: &Recipe, name: &str, night: Option<bool>) -> SeqDra
     let flip = p.flip.sample(&mut rng);
     let alpha = p.alpha.sample(&mut rng);
     let a_amb = p.a_amb.sample(&mut rng);
-    let a_loc = p.a_loc.sample(&mut rng);
+    let day_a_loc = p.a_loc.sample(&mut rng);
+    let night_a_loc = p.night_a_loc.sample(&mut rng);
+    let night = lighting == "night";
     let mut jr = seed::rng(recipe.seed, name, seed::SEQUENCE_LEVEL, "placement");
     let jitter = (0..density)
         .map(|_| {
@@ -105,7 +118,7 @@ pub fn draw_sequence(recipe: &Recipe, name: &str, night: Option<bool>) -> SeqDra
         })
         .collect();
     SeqDraw {
-        haze_a: if lighting == "night" { night_a } else { day_a },
+        haze_a: if night { night_a } else { day_a },
         lighting,
         haze_beta,
         speed,
@@ -113,21 +126,25 @@ pub fn draw_sequence(recipe: &Recipe, name: &str, night: Option<bool>) -> SeqDra
         flip,
         alpha,
         a_amb,
-        a_loc,
+        a_loc: if night { night_a_loc } else { day_a_loc },
         jitter,
     }
 }
 
-/// Build the plan. `timing(split, background)` gives the frames of a background.
 /// What the planner needs to know of a background.
-pub trait BackgroundInfo {
+pub trait BackgroundInfo: Sync {
     fn timing(&self, bg: &Background) -> Result<BackgroundTiming, PipelineError>;
-    /// `Some(night)` when the background fixes the lighting (synthetic scenes).
-    fn night(&self, bg: &Background) -> Option<bool>;
+    /// The background's lighting decision (`pipeline::lighting::decide`).
+    fn lighting(&self, split: &str, bg: &Background)
+        -> Result<BackgroundLighting, PipelineError>;
 }
 
+/// Build the plan from the recipe and what `info` knows of the backgrounds.
 pub fn build(recipe: &Recipe, info: &dyn BackgroundInfo) -> Result<Plan, PipelineError> {
+    use rayon::prelude::*;
     let mut sequences = Vec::new();
+    let mut all_lighting = Vec::new();
+    let mut warnings = Vec::new();
     let margin = recipe.composite.margin();
     let stride = recipe.sampling.frame_stride as usize;
     for split in &recipe.splits {
@@ -135,10 +152,18 @@ pub fn build(recipe: &Recipe, info: &dyn BackgroundInfo) -> Result<Plan, Pipelin
         for bg in &split.backgrounds {
             timings.push(info.timing(bg)?);
         }
+        // `auto` reads a few frames per background: in parallel, in recipe order.
+        let lights: Vec<BackgroundLighting> = split
+            .backgrounds
+            .par_iter()
+            .map(|bg| info.lighting(&split.name, bg))
+            .collect::<Result<_, _>>()?;
+        let first = sequences.len();
         for k in 0..split.sequences {
             let bi = k as usize % split.backgrounds.len();
             let bg = &split.backgrounds[bi];
             let tm = &timings[bi];
+            let bl = &lights[bi];
             let name = format!("{}_s{k:03}", bg.name);
             let frames = split.frames.frames_of(k, split.sequences) as usize;
             let span = (frames - 1) * stride + 1;
@@ -189,15 +214,33 @@ pub fn build(recipe: &Recipe, info: &dyn BackgroundInfo) -> Result<Plan, Pipelin
             sequences.push(SequencePlan {
                 index: sequences.len(),
                 split: split.name.clone(),
-                draw: draw_sequence(recipe, &name, info.night(bg)),
+                draw: draw_sequence(
+                    recipe,
+                    &name,
+                    bl.lighting.map(|l| l == crate::render::Lighting::Night),
+                ),
                 name,
                 background: bg.clone(),
                 snow: split.snow[k as usize % split.snow.len()].clone(),
                 t_seq,
                 t_end,
                 samples,
+                lighting: bl.clone(),
             });
         }
+        for bl in &lights {
+            let drawn: Vec<&str> = sequences[first..]
+                .iter()
+                .filter(|s: &&SequencePlan| s.background.name == bl.background)
+                .map(|s| s.draw.lighting.as_str())
+                .collect();
+            warnings.extend(lighting::contradiction(bl, &drawn));
+        }
+        all_lighting.extend(lights);
     }
-    Ok(Plan { sequences })
+    Ok(Plan {
+        sequences,
+        lighting: all_lighting,
+        warnings,
+    })
 }

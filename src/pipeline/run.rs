@@ -156,8 +156,14 @@ impl plan::BackgroundInfo for Sources<'_> {
     ) -> Result<plan::BackgroundTiming, PipelineError> {
         Sources::timing(self, bg)
     }
-    fn night(&self, bg: &crate::recipe::Background) -> Option<bool> {
-        self.scene_night(bg)
+    fn lighting(
+        &self,
+        split: &str,
+        bg: &crate::recipe::Background,
+    ) -> Result<super::lighting::BackgroundLighting, PipelineError> {
+        super::lighting::decide(self.recipe, split, bg, self.scene_night(bg), &|| {
+            super::lighting::frames_of(&self.background_dir(bg))
+        })
     }
 }
 
@@ -211,6 +217,9 @@ pub fn generate(
     let clear = check_output(recipe, opts)?;
     let sources = Sources::new(recipe, &opts.out).with_workers(opts.jobs);
     let plan = build_plan(&sources)?;
+    for w in &plan.warnings {
+        progress(Progress::Warning(w.clone()));
+    }
     if clear {
         clear_dataset(&opts.out)?;
     }

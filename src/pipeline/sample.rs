@@ -303,6 +303,7 @@ impl SampleJob<'_> {
                 augment: Some(r.snow_augment.clone()),
             },
             lighting: d.lighting.clone(),
+            lighting_basis: Some(lighting_basis(&self.seq.lighting)),
             composite: CompositeMeta {
                 contrast: c.contrast,
                 overlap_window_us: c.overlap_window.0,
@@ -320,6 +321,18 @@ impl SampleJob<'_> {
             },
             hashes,
         })
+    }
+}
+
+fn lighting_basis(bl: &super::lighting::BackgroundLighting) -> LightingBasis {
+    LightingBasis {
+        background: bl.background.clone(),
+        source: bl.source.name().to_string(),
+        auto: bl.auto.as_ref().map(|a| AutoLightingMeta {
+            lighting: a.lighting.to_string(),
+            value: a.value,
+            threshold: a.threshold,
+        }),
     }
 }
 

@@ -185,6 +185,13 @@ mod tests {
             t_seq: Micros(1_000_000),
             t_end: Micros(1_050_000),
             samples: vec![],
+            lighting: crate::pipeline::lighting::BackgroundLighting {
+                split: "train".into(),
+                background: "b".into(),
+                source: crate::pipeline::lighting::LightingSource::Table,
+                lighting: Some(crate::render::Lighting::Day),
+                auto: None,
+            },
         }
     }
 

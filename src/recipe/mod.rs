@@ -8,12 +8,14 @@
 
 pub mod dist;
 pub mod inputs;
+pub mod lighting;
 pub mod raw;
 mod resolve;
 pub mod seed;
 mod span;
 
 pub use dist::Dist;
+pub use lighting::{LightingCfg, LightingMode};
 pub use resolve::{load, parse_str};
 
 use crate::events::{Micros, SensorSize};
@@ -75,6 +77,8 @@ pub struct Recipe {
     pub composite: CompositeCfg,
     pub layout: Layout,
     pub depth: DepthCfg,
+    /// How each background's lighting is chosen (`[lighting] mode`, `[background.lighting]`).
+    pub lighting: LightingCfg,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -224,10 +228,13 @@ pub struct Params {
     pub translate_px: Dist<f64>,
     pub alpha: Dist<f64>,
     pub blend: String,
+    /// `[lighting] mode`: the day / night draw of a forced mode (`"auto"` when auto).
     pub lighting: Dist<String>,
     pub night_a: Dist<f64>,
     pub a_amb: Dist<f64>,
+    /// Local-light term of the snow brightness by day, and at night.
     pub a_loc: Dist<f64>,
+    pub night_a_loc: Dist<f64>,
     pub light_sigma_px: f64,
 }
 

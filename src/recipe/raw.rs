@@ -55,6 +55,9 @@ pub struct RawBackground {
     pub sequences: Option<S<PerSplit<Vec<S<String>>>>>,
     /// Synthetic driving scenes (the scene generator).
     pub synthetic: Option<S<RawSynthetic>>,
+    /// DSEC: per sequence (background name), its lighting "day" / "night"; wins over
+    /// `[lighting] mode`.
+    pub lighting: Option<S<BTreeMap<String, S<String>>>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -151,7 +154,11 @@ pub struct RawLighting {
     pub night_a: Option<S<Dist<f64>>>,
     pub a_amb: Option<S<Dist<f64>>>,
     pub a_loc: Option<S<Dist<f64>>>,
+    /// `a_loc` of night sequences.
+    pub night_a_loc: Option<S<Dist<f64>>>,
     pub light_sigma_px: Option<S<f64>>,
+    /// `mode = "auto"`: the luma threshold below which a sequence is night.
+    pub auto_threshold: Option<S<f64>>,
 }
 
 #[derive(Debug, Default, Deserialize)]

@@ -118,6 +118,8 @@ impl Cx<'_> {
         let split_names = self.splits_names(&raw)?;
         let (background, backgrounds) = self.background(&raw.background, &split_names)?;
         let (snow, clips) = self.snow(&raw.snow, &split_names)?;
+        let (mode, lighting) =
+            super::lighting::resolve(self, &raw.lighting, &raw.background, &backgrounds)?;
         let mut splits = Vec::new();
         for (sname, s) in raw.splits.get_ref() {
             splits.push(self.split(
@@ -140,7 +142,8 @@ impl Cx<'_> {
             background,
             snow,
             sampling: self.sampling(&raw.sampling)?,
-            params: self.params(&raw.haze, &raw.augment, &raw.lighting)?,
+            params: self.params(&raw.haze, &raw.augment, &raw.lighting, mode)?,
+            lighting,
             composite: self.composite(&raw.composite)?,
             layout: self.layout(&raw.output)?,
             depth: self.depth(raw.depth.as_ref(), &raw.background)?,
@@ -595,7 +598,7 @@ impl Cx<'_> {
         })
     }
 
-    fn dist<T: DistValue>(
+    pub(super) fn dist<T: DistValue>(
         &self,
         d: &Option<S<Dist<T>>>,
         key: &str,
@@ -614,22 +617,15 @@ impl Cx<'_> {
         Ok(s.get_ref().clone())
     }
 
-    fn params(&self, h: &RawHaze, a: &RawAugment, l: &RawLighting) -> R<Params> {
+    /// `lighting`: the resolved `[lighting] mode` (recipe::lighting).
+    fn params(
+        &self,
+        h: &RawHaze,
+        a: &RawAugment,
+        l: &RawLighting,
+        lighting: Dist<String>,
+    ) -> R<Params> {
         let inf = f64::INFINITY;
-        let lighting = self.dist(&l.mode, "lighting.mode", Dist::Const("day".into()), None)?;
-        let modes: Vec<String> = match &lighting {
-            Dist::Const(v) => vec![v.clone()],
-            Dist::Choice { values } => values.clone(),
-            _ => vec![],
-        };
-        if let Some(bad) = modes.iter().find(|m| *m != "day" && *m != "night") {
-            let sp = l.mode.as_ref().map(|m| m.span()).unwrap_or(0..0);
-            return Err(self.err(
-                sp,
-                "lighting.mode",
-                format!("unknown lighting `{bad}` (use \"day\" or \"night\")"),
-            ));
-        }
         let blend = a
             .blend
             .as_ref()
@@ -719,6 +715,12 @@ impl Cx<'_> {
                 &l.a_loc,
                 "lighting.a_loc",
                 Dist::Const(0.6),
+                Some((0.0, inf)),
+            )?,
+            night_a_loc: self.dist(
+                &l.night_a_loc,
+                "lighting.night_a_loc",
+                Dist::Const(crate::render::SnowLight::for_lighting(crate::render::Lighting::Night).a_loc),
                 Some((0.0, inf)),
             )?,
             light_sigma_px: self.positive(&l.light_sigma_px, "lighting.light_sigma_px", 15.0)?,
