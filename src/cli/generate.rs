@@ -227,6 +227,24 @@ fn dry_run(r: &recipe::Recipe, out: &std::path::Path) -> Result<()> {
         plan.sequences.len(),
         plan.samples()
     );
+    for l in &plan.lighting {
+        let fixed = l.lighting.map_or("drawn per sequence".into(), |x| x.to_string());
+        let auto = l.auto.as_ref().map_or(String::new(), |a| {
+            format!(
+                " (auto sees {}: upper-half median luma {:.3}, threshold {:.3})",
+                a.lighting, a.value, a.threshold
+            )
+        });
+        println!(
+            "  lighting {}/{}: {fixed} [{}]{auto}",
+            l.split,
+            l.background,
+            l.source.name()
+        );
+    }
+    for w in &plan.warnings {
+        eprintln!("warning: {w}");
+    }
     for s in &plan.sequences {
         let d = &s.draw;
         println!(

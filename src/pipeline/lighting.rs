@@ -222,3 +222,73 @@ pub fn contradiction(bl: &BackgroundLighting, drawn: &[&str]) -> Option<String> 
 pub fn frames_of(dir: &Path) -> Result<Vec<PathBuf>, PipelineError> {
     Ok(DsecSequence::open(dir)?.frames)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn img(w: usize, h: usize, f: impl Fn(usize, usize) -> f64) -> images::Rgb {
+        let p: Vec<f64> = (0..w * h).map(|i| f(i % w, i / w)).collect();
+        images::Rgb::from_planes(w, h, [p.clone(), p.clone(), p]).unwrap()
+    }
+
+    #[test]
+    fn the_statistic_is_the_median_of_the_upper_half() {
+        // Dark sky over a bright road: the road does not count.
+        assert_eq!(frame_statistic(&img(4, 4, |_, y| if y < 2 { 0.1 } else { 0.9 })), 0.1);
+        // Small lamps in a dark sky do not move the median.
+        let lamps = img(10, 10, |x, y| if y < 5 && x == 3 { 1.0 } else { 0.05 });
+        assert!((frame_statistic(&lamps) - 0.05).abs() < 1e-12);
+        // Odd height: the middle row belongs to the upper half; even count: mean of middles.
+        let v = frame_statistic(&img(2, 3, |x, y| if y == 2 { 1.0 } else { (x + 2 * y) as f64 * 0.1 }));
+        assert!((v - 0.15).abs() < 1e-12, "{v}");
+        // Grey channels: BT.601 weights.
+        let p = vec![1.0; 4];
+        let z = vec![0.0; 4];
+        let g = images::Rgb::from_planes(2, 2, [z.clone(), p, z]).unwrap();
+        assert!((frame_statistic(&g) - 0.587).abs() < 1e-12);
+    }
+
+    #[test]
+    fn frames_are_spread_over_the_sequence() {
+        assert_eq!(auto_frames(0), Vec::<usize>::new());
+        assert_eq!(auto_frames(1), vec![0]);
+        assert_eq!(auto_frames(3), vec![0, 1, 2]);
+        assert_eq!(auto_frames(5), vec![0, 1, 2, 3, 4]);
+        assert_eq!(auto_frames(101), vec![0, 25, 50, 75, 100]);
+        assert_eq!(auto_frames(8), vec![0, 2, 4, 5, 7]);
+    }
+
+    #[test]
+    fn a_sequence_without_frames_is_an_error() {
+        let e = classify_frames(&[], 0.2).unwrap_err().to_string();
+        assert!(e.contains("no frames"), "{e}");
+    }
+
+    fn bl(source: LightingSource, auto: Lighting) -> BackgroundLighting {
+        BackgroundLighting {
+            split: "train".into(),
+            background: "seq".into(),
+            source,
+            lighting: None,
+            auto: Some(AutoLighting {
+                lighting: auto,
+                value: 0.08,
+                threshold: 0.2,
+                frames: vec![0],
+                frame_values: vec![0.08],
+            }),
+        }
+    }
+
+    #[test]
+    fn only_a_contradicting_draw_warns() {
+        let b = bl(LightingSource::Drawn, Lighting::Night);
+        let w = contradiction(&b, &["day", "night", "day"]).unwrap();
+        assert!(w.contains("forces day on 2 of 3 output sequences"), "{w}");
+        assert!(w.contains("luma 0.080 < threshold 0.200"), "{w}");
+        assert_eq!(contradiction(&b, &["night", "night"]), None);
+        let a = bl(LightingSource::Auto, Lighting::Night);
+        assert_eq!(contradiction(&a, &["day"]), None);
+    }
+}

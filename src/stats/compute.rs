@@ -48,6 +48,9 @@ pub struct SampleStats {
     pub snow_speed: Option<f64>,
     pub snow_density: Option<f64>,
     pub lighting: Option<String>,
+    /// How the lighting was decided (meta `lighting_basis`), when known.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lighting_basis: Option<super::lighting::LightingBasis>,
     /// PSNR / SSIM of the snowy image against the ground truth (EVSnow conventions);
     /// `None` when infinite or the image is too small to crop.
     pub psnr: Option<f64>,
@@ -65,6 +68,9 @@ pub struct DatasetStats {
     pub histogram_edges_pct: Vec<f64>,
     pub overall: Summary,
     pub splits: BTreeMap<String, Summary>,
+    /// Day / night: share of night samples per split, and per background sequence how its
+    /// lighting was decided.
+    pub lighting: super::lighting::LightingReport,
     pub samples: Vec<SampleStats>,
     /// The files each sample was read from (same order as `samples`).
     #[serde(skip)]
@@ -118,6 +124,7 @@ pub fn compute_index(
             .collect(),
         overall: summarise(&all),
         splits,
+        lighting: super::lighting::report(&samples),
         samples,
         files: index.samples.clone(),
     })
@@ -286,6 +293,7 @@ pub fn sample_stats(s: &SampleFiles) -> Result<SampleStats, StatsError> {
         snow_speed: meta.snow_speed,
         snow_density: meta.snow_density,
         lighting: meta.lighting.clone(),
+        lighting_basis: meta.lighting_basis.clone(),
         psnr,
         ssim,
     })

@@ -23,6 +23,8 @@ pub struct SampleMeta {
     pub occluded_fraction: Option<f64>,
     /// Compositor contrast threshold (`composite.contrast`).
     pub contrast: Option<f64>,
+    /// `lighting_basis`: how the sample's lighting was decided (snowkey's own datasets).
+    pub lighting_basis: Option<super::lighting::LightingBasis>,
 }
 
 fn get<'a>(v: &'a Value, key: &str) -> Option<&'a Value> {
@@ -112,6 +114,7 @@ impl SampleMeta {
             snow_dropped: count(v, "counts.snow_dropped", path)?,
             occluded_fraction: num(v, "occluded_fraction", path)?,
             contrast: num(v, "composite.contrast", path)?,
+            lighting_basis: super::lighting::LightingBasis::from_meta(v, path)?,
         })
     }
 }

@@ -8,6 +8,7 @@
 pub mod compute;
 pub mod h5events;
 pub mod layout;
+pub mod lighting;
 pub mod meta;
 pub mod output;
 pub mod plots;

@@ -76,6 +76,12 @@ fn write_into(stats: &DatasetStats, dir: &Path) -> Result<Vec<String>, StatsErro
         histogram_csv(stats).as_bytes(),
         &mut files,
     )?;
+    put(
+        dir,
+        "lighting.csv",
+        super::lighting::csv(&stats.lighting).as_bytes(),
+        &mut files,
+    )?;
     std::fs::create_dir_all(dir.join("plots"))
         .map_err(|e| StatsError::io(&dir.join("plots"), e))?;
     let plots = make_plots(stats)?;
@@ -207,6 +213,15 @@ fn summary_csv(stats: &DatasetStats) -> String {
         }
         for (k, n) in &s.lighting {
             out.push_str(&format!("{scope},lighting.{},{n},,,,,,{n}\n", csv_field(k)));
+        }
+        let l = &stats.lighting;
+        let share = if scope == "overall" {
+            Some(&l.overall)
+        } else {
+            l.splits.get(&scope)
+        };
+        if let Some(n) = share.and_then(|n| n.night_share.map(|v| (n.day + n.night, v))) {
+            out.push_str(&format!("{scope},lighting.night_share,{},{},,,,,\n", n.0, n.1));
         }
     }
     out

@@ -98,7 +98,9 @@ pub fn markdown(stats: &DatasetStats, plots: &[Plot], contact_sheet: bool) -> St
     for r in table_rows(stats) {
         md.push_str(&format!("| {} |\n", r.join(" | ")));
     }
-    md.push_str("\n## Plots\n\n");
+    md.push('\n');
+    md.push_str(&super::lighting::markdown(&stats.lighting));
+    md.push_str("## Plots\n\n");
     for p in plots {
         md.push_str(&format!(
             "### {}\n\n![{}](plots/{})\n\n",
@@ -138,7 +140,9 @@ pub fn html(stats: &DatasetStats, plots: &[Plot], contact_sheet: Option<&[u8]>) 
         }
         h.push_str("</tr>\n");
     }
-    h.push_str("</table>\n<h2>Plots</h2>\n");
+    h.push_str("</table>\n");
+    h.push_str(&super::lighting::html(&stats.lighting));
+    h.push_str("<h2>Plots</h2>\n");
     for p in plots {
         h.push_str(&format!(
             "<h3>{}</h3>\n<img alt=\"{}\" src=\"{}\">\n",

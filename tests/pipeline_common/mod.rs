@@ -148,3 +148,66 @@ pub fn assert_same(a: &Path, b: &Path) {
 pub fn samples_in(root: &Path) -> usize {
     tree(root).keys().filter(|k| k.contains("/meta/")).count()
 }
+
+/// A sequence from `snowkey simulate scene` (3 frames, 20 ms event steps, no motion blur:
+/// quick), generated once per test process under `CARGO_TARGET_TMPDIR`; `night`: `--night`.
+pub fn scene(name: &str, night: bool, seed: u64) -> PathBuf {
+    use std::sync::{Mutex, OnceLock};
+    static MADE: OnceLock<Mutex<BTreeMap<String, PathBuf>>> = OnceLock::new();
+    let mut made = MADE
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|e| e.into_inner());
+    if let Some(p) = made.get(name) {
+        return p.clone();
+    }
+    let exe = std::env::current_exe().unwrap();
+    let bin = exe.file_stem().unwrap().to_string_lossy().into_owned();
+    let root = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("scenes-{bin}"));
+    std::fs::create_dir_all(&root).unwrap();
+    let mut c = Command::cargo_bin("snowkey").unwrap();
+    c.args(["simulate", "scene", "--out"]).arg(&root);
+    c.args(["--name", name, "--frames", "3", "--dt-us", "20000"]);
+    c.args(["--blur-samples", "1", "--seed", &seed.to_string(), "--force"]);
+    if night {
+        c.arg("--night");
+    }
+    let o = c.output().unwrap();
+    assert!(
+        o.status.success(),
+        "simulate scene {name}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let p = root.join(name);
+    made.insert(name.to_string(), p.clone());
+    p
+}
+
+/// `DIR/seqs/NAME`: a copy of a generated scene with the DSEC fixture's disparity maps
+/// added, so that a recipe with `depth = "dsec-disparity"` can use it as a DSEC background.
+pub fn add_scene_background(dir: &Path, scene: &Path, name: &str) {
+    fn copy(from: &Path, to: &Path) {
+        std::fs::create_dir_all(to).unwrap();
+        for e in std::fs::read_dir(from).unwrap() {
+            let p = e.unwrap().path();
+            let t = to.join(p.file_name().unwrap());
+            if p.is_dir() {
+                copy(&p, &t);
+            } else {
+                std::fs::copy(&p, &t).unwrap();
+            }
+        }
+    }
+    let dst = dir.join("seqs").join(name);
+    copy(scene, &dst);
+    copy(&fixture_seq().join("disparity"), &dst.join("disparity"));
+}
+
+/// The meta JSON of every sample under `root`, keyed by its path.
+pub fn metas(root: &Path) -> BTreeMap<String, serde_json::Value> {
+    tree(root)
+        .into_iter()
+        .filter(|(k, _)| k.contains("/meta/") && k.ends_with(".json"))
+        .map(|(k, v)| (k, serde_json::from_slice(&v).unwrap()))
+        .collect()
+}
