@@ -331,3 +331,14 @@ fn auto_and_the_table_are_for_dsec_backgrounds_only() {
     assert_ne!(table, demo);
     check(&table, "[background.lighting]", "background.lighting");
 }
+
+#[test]
+fn the_dsec_snow_recipe_lets_auto_decide() {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("recipes/dsec-snow.toml");
+    let text = std::fs::read_to_string(&p).unwrap();
+    let r = snowkey::recipe::parse_str(&text, &p).unwrap();
+    assert_eq!(r.lighting.mode, snowkey::recipe::LightingMode::Auto);
+    assert!(r.lighting.table.is_empty());
+    assert_eq!(r.lighting.auto_threshold, 0.2);
+    assert_eq!(r.params.night_a_loc, snowkey::recipe::Dist::Const(1.2));
+}
