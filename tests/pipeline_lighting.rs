@@ -118,8 +118,14 @@ fn a_night_background_is_lit_as_night_in_every_sample() {
         let night = k.starts_with("test/");
         let want = if night { "night" } else { "day" };
         assert_eq!(m["lighting"], want, "{k}");
-        assert_eq!(m["haze"]["A"].as_f64(), Some(if night { 0.15 } else { 0.9 }));
-        assert_eq!(m["snow"]["a_loc"].as_f64(), Some(if night { 1.5 } else { 0.6 }));
+        assert_eq!(
+            m["haze"]["A"].as_f64(),
+            Some(if night { 0.15 } else { 0.9 })
+        );
+        assert_eq!(
+            m["snow"]["a_loc"].as_f64(),
+            Some(if night { 1.5 } else { 0.6 })
+        );
         let b = &m["lighting_basis"];
         assert_eq!(b["source"], "auto", "{k}");
         assert_eq!(b["auto"]["lighting"], want);
@@ -146,9 +152,15 @@ fn a_night_background_is_lit_as_night_in_every_sample() {
     assert!(md.contains("## Lighting"), "{md}");
     assert!(md.contains(&format!("| test | {NIGHT} | auto | 0 | 2 | night | 0.0")));
     let csv = std::fs::read_to_string(d.path().join("out/stats/lighting.csv")).unwrap();
-    assert!(csv.contains(&format!("test,{NIGHT},auto,2,0,2,1,night,")), "{csv}");
+    assert!(
+        csv.contains(&format!("test,{NIGHT},auto,2,0,2,1,night,")),
+        "{csv}"
+    );
     let summary = std::fs::read_to_string(d.path().join("out/stats/summary.csv")).unwrap();
-    assert!(summary.contains("test,lighting.night_share,2,1,"), "{summary}");
+    assert!(
+        summary.contains("test,lighting.night_share,2,1,"),
+        "{summary}"
+    );
 }
 
 #[test]
@@ -169,7 +181,11 @@ fn a_forced_mode_that_contradicts_auto_warns_once_per_background() {
     for (k, m) in metas(&d.path().join("out")) {
         assert_eq!(m["lighting"], "day", "{k}");
         assert_eq!(m["lighting_basis"]["source"], "drawn");
-        let seen = if k.starts_with("test/") { "night" } else { "day" };
+        let seen = if k.starts_with("test/") {
+            "night"
+        } else {
+            "day"
+        };
         assert_eq!(m["lighting_basis"]["auto"]["lighting"], seen, "{k}");
     }
     // Forced night: now the day fixture is the one that contradicts (dry run: plan only).
@@ -178,8 +194,15 @@ fn a_forced_mode_that_contradicts_auto_warns_once_per_background() {
     assert!(good, "{err}");
     let warnings: Vec<&str> = err.lines().filter(|l| l.starts_with("warning:")).collect();
     assert_eq!(warnings.len(), 1, "{err}");
-    assert!(warnings[0].contains("background `zurich_synth_00_a` (split `train`): [lighting] mode forces night on 2 of 2"));
-    assert!(out.contains(&format!("lighting test/{NIGHT}: drawn per sequence [drawn] (auto sees night")), "{out}");
+    assert!(warnings[0].contains(
+        "background `zurich_synth_00_a` (split `train`): [lighting] mode forces night on 2 of 2"
+    ));
+    assert!(
+        out.contains(&format!(
+            "lighting test/{NIGHT}: drawn per sequence [drawn] (auto sees night"
+        )),
+        "{out}"
+    );
 }
 
 #[test]
@@ -248,7 +271,10 @@ fn validate(text: &str) -> (bool, String) {
         .args(["validate", "r.toml"])
         .output()
         .unwrap();
-    (o.status.success(), String::from_utf8_lossy(&o.stderr).into_owned())
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
 }
 
 /// `r.toml:LINE:COL: key `KEY`` of the first occurrence of `needle` in `text`.
@@ -261,7 +287,12 @@ fn at(text: &str, needle: &str, key: &str) -> String {
 
 #[test]
 fn bad_lighting_keys_fail_validation_with_their_position() {
-    let with_table = |entry: &str| RECIPE.replace("[snow]\n", &format!("[background.lighting]\n{entry}\n[snow]\n"));
+    let with_table = |entry: &str| {
+        RECIPE.replace(
+            "[snow]\n",
+            &format!("[background.lighting]\n{entry}\n[snow]\n"),
+        )
+    };
     let cases = [
         (
             with_table("zurich_synth_00_c = \"night\""),
@@ -282,7 +313,9 @@ fn bad_lighting_keys_fail_validation_with_their_position() {
             "unknown lighting `dusk`",
         ),
         (
-            format!("{RECIPE}[lighting]\nmode = {{ choice = {{ values = [\"auto\", \"day\"] }} }}\n"),
+            format!(
+                "{RECIPE}[lighting]\nmode = {{ choice = {{ values = [\"auto\", \"day\"] }} }}\n"
+            ),
             "{ choice = { values = [\"auto\"",
             "lighting.mode",
             "\"auto\" cannot be drawn",
@@ -297,7 +330,11 @@ fn bad_lighting_keys_fail_validation_with_their_position() {
     for (text, needle, key, msg) in cases {
         let (good, err) = validate(&text);
         assert!(!good, "{text}");
-        assert!(err.contains(&at(&text, needle, key)), "{err}\nwanted {}", at(&text, needle, key));
+        assert!(
+            err.contains(&at(&text, needle, key)),
+            "{err}\nwanted {}",
+            at(&text, needle, key)
+        );
         assert!(err.contains(msg), "{err}");
     }
     // A good table validates.
@@ -307,15 +344,16 @@ fn bad_lighting_keys_fail_validation_with_their_position() {
 
 #[test]
 fn auto_and_the_table_are_for_dsec_backgrounds_only() {
-    let demo = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("recipes/demo.toml"),
-    )
-    .unwrap();
+    let demo =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("recipes/demo.toml"))
+            .unwrap();
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("demo.toml");
     let check = |text: &str, needle: &str, key: &str| {
         std::fs::write(&p, text).unwrap();
-        let err = snowkey::recipe::parse_str(text, &p).unwrap_err().to_string();
+        let err = snowkey::recipe::parse_str(text, &p)
+            .unwrap_err()
+            .to_string();
         let off = text.find(needle).unwrap();
         let line = text[..off].matches('\n').count() + 1;
         assert!(err.contains(&format!("demo.toml:{line}:")), "{err}");
@@ -327,7 +365,10 @@ fn auto_and_the_table_are_for_dsec_backgrounds_only() {
     );
     assert_ne!(auto, demo);
     check(&auto, "\"auto\"", "lighting.mode");
-    let table = demo.replace("[snow]\n", "[background.lighting]\nsynth_train_00 = \"night\"\n[snow]\n");
+    let table = demo.replace(
+        "[snow]\n",
+        "[background.lighting]\nsynth_train_00 = \"night\"\n[snow]\n",
+    );
     assert_ne!(table, demo);
     check(&table, "[background.lighting]", "background.lighting");
 }

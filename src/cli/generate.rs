@@ -228,7 +228,9 @@ fn dry_run(r: &recipe::Recipe, out: &std::path::Path) -> Result<()> {
         plan.samples()
     );
     for l in &plan.lighting {
-        let fixed = l.lighting.map_or("drawn per sequence".into(), |x| x.to_string());
+        let fixed = l
+            .lighting
+            .map_or("drawn per sequence".into(), |x| x.to_string());
         let auto = l.auto.as_ref().map_or(String::new(), |a| {
             format!(
                 " (auto sees {}: upper-half median luma {:.3}, threshold {:.3})",

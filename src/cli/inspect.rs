@@ -70,7 +70,10 @@ fn sequence_lighting(args: &Args) -> anyhow::Result<Option<AutoLighting>> {
     if seq.frames.is_empty() {
         return Ok(None);
     }
-    Ok(Some(lighting::classify_sequence(&seq, args.auto_threshold)?))
+    Ok(Some(lighting::classify_sequence(
+        &seq,
+        args.auto_threshold,
+    )?))
 }
 
 fn lighting_text(l: Option<&AutoLighting>) -> String {

@@ -55,7 +55,9 @@ pub fn auto_frames(n: usize) -> Vec<usize> {
     match k {
         0 => vec![],
         1 => vec![0],
-        _ => (0..k).map(|i| (i * (n - 1) + (k - 1) / 2) / (k - 1)).collect(),
+        _ => (0..k)
+            .map(|i| (i * (n - 1) + (k - 1) / 2) / (k - 1))
+            .collect(),
     }
 }
 
@@ -102,7 +104,10 @@ pub fn classify_frames(frames: &[PathBuf], threshold: f64) -> Result<AutoLightin
 }
 
 /// Classify a DSEC sequence folder.
-pub fn classify_sequence(seq: &DsecSequence, threshold: f64) -> Result<AutoLighting, PipelineError> {
+pub fn classify_sequence(
+    seq: &DsecSequence,
+    threshold: f64,
+) -> Result<AutoLighting, PipelineError> {
     classify_frames(&seq.frames, threshold).map_err(|e| match e {
         PipelineError::Missing { stage, what } => PipelineError::Missing {
             stage,
@@ -185,10 +190,7 @@ pub fn decide(
         return Ok(out);
     }
     let auto = classify_frames(&frames()?, cfg.auto_threshold).map_err(|e| {
-        PipelineError::Stage(format!(
-            "background `{}`: lighting \"auto\": {e}",
-            bg.name
-        ))
+        PipelineError::Stage(format!("background `{}`: lighting \"auto\": {e}", bg.name))
     })?;
     if cfg.mode == LightingMode::Auto {
         out.source = LightingSource::Auto;
@@ -201,7 +203,10 @@ pub fn decide(
 /// The warning for a forced mode that contradicts `auto` on `n_wrong` of the `n` output
 /// sequences drawn over a background; `None` when none does.
 pub fn contradiction(bl: &BackgroundLighting, drawn: &[&str]) -> Option<String> {
-    let auto = bl.auto.as_ref().filter(|_| bl.source == LightingSource::Drawn)?;
+    let auto = bl
+        .auto
+        .as_ref()
+        .filter(|_| bl.source == LightingSource::Drawn)?;
     let seen = auto.lighting.to_string();
     let wrong = drawn.iter().filter(|d| **d != seen).count();
     (wrong > 0).then(|| {
@@ -235,12 +240,21 @@ mod tests {
     #[test]
     fn the_statistic_is_the_median_of_the_upper_half() {
         // Dark sky over a bright road: the road does not count.
-        assert_eq!(frame_statistic(&img(4, 4, |_, y| if y < 2 { 0.1 } else { 0.9 })), 0.1);
+        assert_eq!(
+            frame_statistic(&img(4, 4, |_, y| if y < 2 { 0.1 } else { 0.9 })),
+            0.1
+        );
         // Small lamps in a dark sky do not move the median.
         let lamps = img(10, 10, |x, y| if y < 5 && x == 3 { 1.0 } else { 0.05 });
         assert!((frame_statistic(&lamps) - 0.05).abs() < 1e-12);
         // Odd height: the middle row belongs to the upper half; even count: mean of middles.
-        let v = frame_statistic(&img(2, 3, |x, y| if y == 2 { 1.0 } else { (x + 2 * y) as f64 * 0.1 }));
+        let v = frame_statistic(&img(2, 3, |x, y| {
+            if y == 2 {
+                1.0
+            } else {
+                (x + 2 * y) as f64 * 0.1
+            }
+        }));
         assert!((v - 0.15).abs() < 1e-12, "{v}");
         // Grey channels: BT.601 weights.
         let p = vec![1.0; 4];

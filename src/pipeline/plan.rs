@@ -135,8 +135,7 @@ pub fn draw_sequence(recipe: &Recipe, name: &str, night: Option<bool>) -> SeqDra
 pub trait BackgroundInfo: Sync {
     fn timing(&self, bg: &Background) -> Result<BackgroundTiming, PipelineError>;
     /// The background's lighting decision (`pipeline::lighting::decide`).
-    fn lighting(&self, split: &str, bg: &Background)
-        -> Result<BackgroundLighting, PipelineError>;
+    fn lighting(&self, split: &str, bg: &Background) -> Result<BackgroundLighting, PipelineError>;
 }
 
 /// Build the plan from the recipe and what `info` knows of the backgrounds.

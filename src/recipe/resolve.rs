@@ -720,7 +720,9 @@ impl Cx<'_> {
             night_a_loc: self.dist(
                 &l.night_a_loc,
                 "lighting.night_a_loc",
-                Dist::Const(crate::render::SnowLight::for_lighting(crate::render::Lighting::Night).a_loc),
+                Dist::Const(
+                    crate::render::SnowLight::for_lighting(crate::render::Lighting::Night).a_loc,
+                ),
                 Some((0.0, inf)),
             )?,
             light_sigma_px: self.positive(&l.light_sigma_px, "lighting.light_sigma_px", 15.0)?,

@@ -44,7 +44,10 @@ fn number(v: &Value, key: &str, path: &Path) -> Result<f64, StatsError> {
         StatsError::meta(
             path,
             &format!("lighting_basis.auto.{key}"),
-            format!("expected a number, found {}", v.get(key).unwrap_or(&Value::Null)),
+            format!(
+                "expected a number, found {}",
+                v.get(key).unwrap_or(&Value::Null)
+            ),
         )
     })
 }
@@ -291,7 +294,11 @@ pub fn csv(r: &LightingReport) -> String {
     );
     for b in &r.backgrounds {
         let (al, av, at) = match &b.auto {
-            Some(a) => (a.lighting.clone(), a.value.to_string(), a.threshold.to_string()),
+            Some(a) => (
+                a.lighting.clone(),
+                a.value.to_string(),
+                a.threshold.to_string(),
+            ),
             None => Default::default(),
         };
         out.push_str(&format!(
@@ -302,7 +309,10 @@ pub fn csv(r: &LightingReport) -> String {
             b.samples.samples,
             b.samples.day,
             b.samples.night,
-            b.samples.night_share.map(|x| x.to_string()).unwrap_or_default(),
+            b.samples
+                .night_share
+                .map(|x| x.to_string())
+                .unwrap_or_default(),
             csv_field(&al),
             av,
             at

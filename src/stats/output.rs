@@ -221,7 +221,10 @@ fn summary_csv(stats: &DatasetStats) -> String {
             l.splits.get(&scope)
         };
         if let Some(n) = share.and_then(|n| n.night_share.map(|v| (n.day + n.night, v))) {
-            out.push_str(&format!("{scope},lighting.night_share,{},{},,,,,\n", n.0, n.1));
+            out.push_str(&format!(
+                "{scope},lighting.night_share,{},{},,,,,\n",
+                n.0, n.1
+            ));
         }
     }
     out

@@ -168,7 +168,13 @@ pub fn scene(name: &str, night: bool, seed: u64) -> PathBuf {
     let mut c = Command::cargo_bin("snowkey").unwrap();
     c.args(["simulate", "scene", "--out"]).arg(&root);
     c.args(["--name", name, "--frames", "3", "--dt-us", "20000"]);
-    c.args(["--blur-samples", "1", "--seed", &seed.to_string(), "--force"]);
+    c.args([
+        "--blur-samples",
+        "1",
+        "--seed",
+        &seed.to_string(),
+        "--force",
+    ]);
     if night {
         c.arg("--night");
     }
