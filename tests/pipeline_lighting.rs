@@ -134,6 +134,20 @@ fn a_night_background_is_lit_as_night_in_every_sample() {
             if night { NIGHT } else { "zurich_synth_00_a" }
         );
     }
+    // The frames auto read are inputs of the dataset.
+    let m: Value =
+        serde_json::from_slice(&std::fs::read(d.path().join("out/manifest.json")).unwrap())
+            .unwrap();
+    let inputs: Vec<&str> = m["inputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| i["path"].as_str().unwrap())
+        .collect();
+    for f in 0..3 {
+        let want = format!("seqs/{NIGHT}/images/left/rectified/{f:06}.png");
+        assert!(inputs.contains(&want.as_str()), "{want} not in {inputs:?}");
+    }
     // Stats: the share of night samples per split and the classification per background.
     let st: Value =
         serde_json::from_slice(&std::fs::read(d.path().join("out/stats/stats.json")).unwrap())
@@ -208,58 +222,48 @@ fn a_forced_mode_that_contradicts_auto_warns_once_per_background() {
 #[test]
 fn the_table_wins_over_auto_and_over_a_forced_mode() {
     use snowkey::pipeline::lighting::LightingSource;
-    let plan_of = |extra: &str| {
-        let d = setup(&format!("{RECIPE}{extra}"));
-        let r = snowkey::recipe::parse_str(
-            &std::fs::read_to_string(d.path().join("r.toml")).unwrap(),
-            &d.path().join("r.toml"),
-        )
-        .unwrap();
+    // The plan of a recipe over the fixture (both backgrounds are the day fixture).
+    let plan_for = |text: &str| {
+        let d = setup(text);
+        let p = d.path().join("r.toml");
+        let r = snowkey::recipe::parse_str(text, &p).unwrap();
         let src = snowkey::pipeline::sources::Sources::new(&r, &d.path().join("out"));
         snowkey::pipeline::build_plan(&src).unwrap()
     };
-    // The fixture is a day scene; the table says night.
-    let table = "[background.lighting]\nzurich_synth_00_a = \"night\"\n";
-    let with_table = |extra: &str| {
-        let mut t = RECIPE.to_string();
-        t = t.replace("[snow]\n", &format!("{table}[snow]\n"));
-        let d = setup(&format!("{t}{extra}"));
-        let r = snowkey::recipe::parse_str(
-            &std::fs::read_to_string(d.path().join("r.toml")).unwrap(),
-            &d.path().join("r.toml"),
-        )
-        .unwrap();
-        let src = snowkey::pipeline::sources::Sources::new(&r, &d.path().join("out"));
-        snowkey::pipeline::build_plan(&src).unwrap()
-    };
-    let base = plan_of("");
+    let base = plan_for(RECIPE);
     assert!(base.sequences.iter().all(|s| s.draw.lighting == "day"));
-    for (plan, other) in [
-        (with_table(""), "day"),
-        (with_table("[lighting]\nmode = \"day\"\n"), "day"),
+    // The table says night for a day scene.
+    let with_table = |extra: &str| {
+        let t = RECIPE.replace(
+            "[snow]\n",
+            "[background.lighting]\nzurich_synth_00_a = \"night\"\n[snow]\n",
+        );
+        plan_for(&format!("{t}{extra}"))
+    };
+    for (plan, other_source) in [
+        (with_table(""), LightingSource::Auto),
+        (
+            with_table("[lighting]\nmode = \"day\"\n"),
+            LightingSource::Drawn,
+        ),
     ] {
         assert!(plan.warnings.is_empty(), "{:?}", plan.warnings);
         for s in &plan.sequences {
             if s.background.name == "zurich_synth_00_a" {
                 assert_eq!(s.draw.lighting, "night", "{}", s.name);
                 assert_eq!(s.lighting.source, LightingSource::Table);
+                assert!(s.lighting.auto.is_none());
                 assert!((0.1..=0.3).contains(&s.draw.haze_a), "{}", s.draw.haze_a);
                 assert_eq!(s.draw.a_loc, 1.2);
             } else {
-                assert_eq!(s.draw.lighting, other, "{}", s.name);
+                assert_eq!(s.draw.lighting, "day", "{}", s.name);
+                assert_eq!(s.lighting.source, other_source);
+                assert!(s.lighting.auto.as_ref().unwrap().value > 0.3);
                 assert!(s.draw.haze_a >= 0.7);
+                assert_eq!(s.draw.a_loc, 0.6);
             }
         }
     }
-    // Without a forced mode the other background is auto's.
-    let p = with_table("");
-    let b = p
-        .lighting
-        .iter()
-        .find(|l| l.background == "zurich_synth_00_b")
-        .unwrap();
-    assert_eq!(b.source, LightingSource::Auto);
-    assert!(b.auto.as_ref().unwrap().value > 0.3);
 }
 
 /// Run `snowkey validate r.toml` in a setup folder; (success, stderr).

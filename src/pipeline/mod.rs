@@ -1,4 +1,4 @@
-//! The generation pipeline: plan (sequences, samples, splits; metadata only) -> execute
+//! The generation pipeline: plan (sequences, samples, splits, lighting; no event data) -> execute
 //! (rayon, one task per sample, every draw seeded by (recipe seed, sequence, sample,
 //! stage)) -> outputs (atomic samples, manifest, splits, stats). The library never prints:
 //! progress goes to a callback the CLI draws.

@@ -1,6 +1,7 @@
 //! The plan: which output sequences, which samples, every sequence-level draw. Built from
-//! the resolved recipe and the backgrounds' frame timestamps only (metadata, no event
-//! data), identical on every machine and for every shard.
+//! the resolved recipe, the backgrounds' frame timestamps and, for `auto` lighting, a few
+//! of their frames (`pipeline::lighting`; no event data), identical on every machine and
+//! for every shard.
 
 use super::lighting::{self, BackgroundLighting};
 use super::PipelineError;

@@ -474,6 +474,10 @@ fn input_entries(
             for sp in &s.samples {
                 files.insert(dir.join(format!("images/left/rectified/{:06}.png", sp.frame_index)));
             }
+            // The frames `auto` classified the lighting from.
+            for i in s.lighting.auto.iter().flat_map(|a| &a.frames) {
+                files.insert(dir.join(format!("images/left/rectified/{i:06}.png")));
+            }
         }
         if let ClipKind::Recording { path, .. } = &s.snow.kind {
             files.insert(path.clone());
