@@ -1,9 +1,10 @@
-//! The generation pipeline: plan (sequences, samples, splits; metadata only) -> execute
+//! The generation pipeline: plan (sequences, samples, splits, lighting; no event data) -> execute
 //! (rayon, one task per sample, every draw seeded by (recipe seed, sequence, sample,
 //! stage)) -> outputs (atomic samples, manifest, splits, stats). The library never prints:
 //! progress goes to a callback the CLI draws.
 
 pub mod clip;
+pub mod lighting;
 pub mod manifest;
 pub mod ondemand;
 pub mod plan;
@@ -98,6 +99,9 @@ pub enum Progress {
     },
     /// A final step (manifest, stats).
     Finishing(String),
+    /// Something the user should know that does not stop the run (e.g. a forced lighting
+    /// mode that contradicts what `auto` sees); sent once per cause.
+    Warning(String),
 }
 
 /// Write `bytes` to `path` atomically (temp name in the same folder, then rename).

@@ -8,6 +8,7 @@
 
 pub mod dist;
 pub mod inputs;
+pub mod lighting;
 pub mod raw;
 mod resolve;
 pub mod seed;
@@ -15,6 +16,7 @@ mod snow;
 mod span;
 
 pub use dist::Dist;
+pub use lighting::{LightingCfg, LightingMode};
 pub use resolve::{load, parse_str};
 
 use crate::events::{Micros, SensorSize};
@@ -76,6 +78,8 @@ pub struct Recipe {
     pub composite: CompositeCfg,
     pub layout: Layout,
     pub depth: DepthCfg,
+    /// How each background's lighting is chosen (`[lighting] mode`, `[background.lighting]`).
+    pub lighting: LightingCfg,
     /// `[report] bands`: reference bands of occluded pixels for the stats report.
     pub report_bands: Vec<ReportBand>,
 }
@@ -248,10 +252,13 @@ pub struct Params {
     pub translate_px: Dist<f64>,
     pub alpha: Dist<f64>,
     pub blend: String,
+    /// `[lighting] mode`: the day / night draw of a forced mode (`"auto"` when auto).
     pub lighting: Dist<String>,
     pub night_a: Dist<f64>,
     pub a_amb: Dist<f64>,
+    /// Local-light term of the snow brightness by day, and at night.
     pub a_loc: Dist<f64>,
+    pub night_a_loc: Dist<f64>,
     pub light_sigma_px: f64,
 }
 

@@ -48,6 +48,9 @@ pub struct SampleStats {
     pub snow_speed: Option<f64>,
     pub snow_density: Option<f64>,
     pub lighting: Option<String>,
+    /// How the lighting was decided (meta `lighting_basis`), when known.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lighting_basis: Option<super::lighting::LightingBasis>,
     /// PSNR / SSIM of the snowy image against the ground truth (EVSnow conventions);
     /// `None` when infinite or the image is too small to crop.
     pub psnr: Option<f64>,
@@ -68,6 +71,9 @@ pub struct DatasetStats {
     /// The occluded-pixel percentage against reference bands: the paper's 13-22 %, then
     /// the recipe's `[report] bands` (recorded in `manifest.json`).
     pub occluded_bands: Vec<super::bands::BandStats>,
+    /// Day / night: share of night samples per split, and per background sequence how its
+    /// lighting was decided.
+    pub lighting: super::lighting::LightingReport,
     pub samples: Vec<SampleStats>,
     /// The files each sample was read from (same order as `samples`).
     #[serde(skip)]
@@ -124,6 +130,7 @@ pub fn compute_index(
         overall: summarise(&all),
         splits,
         occluded_bands,
+        lighting: super::lighting::report(&samples),
         samples,
         files: index.samples.clone(),
     })
@@ -292,6 +299,7 @@ pub fn sample_stats(s: &SampleFiles) -> Result<SampleStats, StatsError> {
         snow_speed: meta.snow_speed,
         snow_density: meta.snow_density,
         lighting: meta.lighting.clone(),
+        lighting_basis: meta.lighting_basis.clone(),
         psnr,
         ssim,
     })

@@ -102,7 +102,9 @@ pub fn markdown(stats: &DatasetStats, plots: &[Plot], contact_sheet: bool) -> St
     for b in &stats.occluded_bands {
         md.push_str(&format!("- {}\n", super::bands::describe(b)));
     }
-    md.push_str("\n## Plots\n\n");
+    md.push('\n');
+    md.push_str(&super::lighting::markdown(&stats.lighting));
+    md.push_str("## Plots\n\n");
     for p in plots {
         md.push_str(&format!(
             "### {}\n\n![{}](plots/{})\n\n",
@@ -146,7 +148,9 @@ pub fn html(stats: &DatasetStats, plots: &[Plot], contact_sheet: Option<&[u8]>) 
     for b in &stats.occluded_bands {
         h.push_str(&format!("<li>{}</li>\n", esc(&super::bands::describe(b))));
     }
-    h.push_str("</ul>\n<h2>Plots</h2>\n");
+    h.push_str("</ul>\n");
+    h.push_str(&super::lighting::html(&stats.lighting));
+    h.push_str("<h2>Plots</h2>\n");
     for p in plots {
         h.push_str(&format!(
             "<h3>{}</h3>\n<img alt=\"{}\" src=\"{}\">\n",
