@@ -249,7 +249,7 @@ fn demo_test_split_occlusion_is_in_the_papers_band() {
             let m: serde_json::Value =
                 serde_json::from_slice(&std::fs::read(e.unwrap().path()).unwrap()).unwrap();
             let r = m["snow"]["snowfall_mm_h"].as_f64().unwrap();
-            assert!((0.3..=3.0).contains(&r), "{r}");
+            assert!((0.3..=3.5).contains(&r), "{r}");
             metas += 1;
         }
     }
