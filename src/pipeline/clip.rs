@@ -4,16 +4,23 @@
 //! need: DSEC `events.h5` through `ms_to_idx` (only the chunks of the window), other
 //! formats (Prophesee RAW EVT 2/3, DAT, CSV, NumPy, EVSnow h5) through their streaming
 //! decoders, skipping the events before the ranges and stopping after the last one.
-//! Simulated snowfall is generated in memory (its length is the recipe's `duration_ms`).
+//! Simulated snowfall is streamed, one simulator batch at a time, into a DSEC `events.h5`
+//! in the run's scratch folder and then read like a recording, so a clip costs disk, not
+//! memory (a 600 ms demo clip is ~8e6 events, ~110 MB as [`Events`]; issue 20).
 
 use super::PipelineError;
 use crate::events::{Events, Micros, SensorSize};
-use crate::io::dsec::DsecEventFile;
+use crate::io::dsec::{DsecEventFile, DsecWriteOptions, DsecWriter};
 use crate::io::OpenOptions;
+use crate::simulate::SnowParams;
 use std::path::{Path, PathBuf};
 
 /// Events per batch of the streaming decoders (the decode buffer, ~1 MB of events).
 const BATCH: usize = 1 << 16;
+
+/// Blosc-zstd level of simulated clips written to scratch: the fastest level (a scratch
+/// file is read back a few times and deleted, and the simulator's events compress well).
+const SCRATCH_ZSTD_LEVEL: u8 = 1;
 
 /// A snow clip, in its own sensor frame and source time.
 #[derive(Debug)]
@@ -31,7 +38,8 @@ pub struct ClipEvents {
 enum ClipData {
     /// Simulated snowfall, time-sorted.
     Memory(Events),
-    /// A DSEC `events.h5`: windows through `ms_to_idx`.
+    /// A DSEC `events.h5` (a recording, or simulated snowfall written to scratch):
+    /// windows through `ms_to_idx`.
     Dsec(PathBuf),
     /// Any other format: one streaming pass per read.
     Stream(PathBuf, OpenOptions),
@@ -58,6 +66,31 @@ impl ClipEvents {
             label,
             data: ClipData::Memory(events),
         }
+    }
+
+    /// Simulate a snowfall into `scratch` (a DSEC `events.h5`, written batch by batch, so
+    /// memory stays at one simulator batch) and open it as a clip covering
+    /// `[start, start + duration)` of `params`. The file must outlive the clip; the caller
+    /// owns (and removes) it.
+    pub fn simulated(
+        params: &SnowParams,
+        scratch: &Path,
+        label: String,
+    ) -> Result<Self, PipelineError> {
+        let opts = DsecWriteOptions {
+            zstd_level: SCRATCH_ZSTD_LEVEL,
+            ..Default::default()
+        };
+        let mut w = DsecWriter::create(scratch, opts)?;
+        crate::simulate::simulate_snow(params, &mut |b| Ok(w.write(&b, None)?))?;
+        w.finish()?;
+        Ok(Self {
+            size: params.size,
+            start: params.start,
+            end: params.start + params.duration,
+            label,
+            data: ClipData::Dsec(scratch.to_path_buf()),
+        })
     }
 
     /// Open a recording: `start_us` / `end_us` are relative to its first event (`None`:

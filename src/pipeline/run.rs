@@ -209,21 +209,23 @@ pub fn generate(
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Report, PipelineError> {
     let clear = check_output(recipe, opts)?;
-    let sources = Sources::new(recipe, &opts.out).with_workers(opts.jobs);
+    let (si, sn) = opts.shard.map(|s| (s.index, s.count)).unwrap_or((0, 1));
+    let tag = format!("shard-{si}-of-{sn}");
+    let work = opts.out.join(STATE).join("tmp").join(&tag);
+    let mut sources = Sources::new(recipe, &opts.out)
+        .with_workers(opts.jobs)
+        .with_scratch_root(&work);
     let plan = build_plan(&sources)?;
     if clear {
         clear_dataset(&opts.out)?;
     }
     claim_output(recipe, opts)?;
-    let (si, sn) = opts.shard.map(|s| (s.index, s.count)).unwrap_or((0, 1));
     let seqs = plan.shard(si, sn);
     let tasks: Vec<(&SequencePlan, usize)> = seqs
         .iter()
         .flat_map(|s| (0..s.samples.len()).map(move |j| (*s, j)))
         .collect();
     prepare_backgrounds(&sources, &seqs, opts.jobs, progress)?;
-    let tag = format!("shard-{si}-of-{sn}");
-    let work = opts.out.join(STATE).join("tmp").join(&tag);
     let _ = std::fs::remove_dir_all(&work);
     let mut done0 = 0;
     let mut pre: Vec<Option<SampleHashes>> = Vec::with_capacity(tasks.len());
@@ -243,6 +245,13 @@ pub fn generate(
         total: tasks.len(),
         done: done0,
     });
+    let todo: Vec<&SequencePlan> = tasks
+        .iter()
+        .zip(&pre)
+        .filter(|(_, p)| p.is_none())
+        .map(|((s, _), _)| *s)
+        .collect();
+    prepare_clips(&sources, &todo, opts.jobs, progress)?;
     let crash_at = env_usize("SNOWKEY_CRASH_AT");
     let fail = std::env::var("SNOWKEY_FAIL_SAMPLE").ok();
     let stop = AtomicBool::new(false);
@@ -313,6 +322,7 @@ pub fn generate(
             })
             .collect()
     });
+    sources.release_clips();
     let _ = std::fs::remove_dir_all(&work);
     let mut manifest = Manifest {
         snowkey_version: crate::VERSION.to_string(),
@@ -443,6 +453,35 @@ fn prepare_backgrounds(
             sources.prepare(bg)
         })
     })
+}
+
+/// Simulate the snow clips the samples still to run need (once each, in parallel, before
+/// any sample, so a simulator's buffers never sit next to a sample's). A clip that fails
+/// here fails the samples that use it, as it would when loaded by the first of them.
+fn prepare_clips(
+    sources: &Sources,
+    seqs: &[&SequencePlan],
+    jobs: usize,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<(), PipelineError> {
+    let mut seen = BTreeSet::new();
+    let clips: Vec<_> = seqs
+        .iter()
+        .map(|s| &s.snow)
+        .filter(|c| matches!(c.kind, ClipKind::Simulated { .. }) && seen.insert(c.name.clone()))
+        .collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()
+        .map_err(|e| PipelineError::Stage(format!("thread pool: {e}")))?;
+    pool.install(|| {
+        clips.par_iter().for_each(|c| {
+            progress(Progress::Preparing(format!("snow clip {}", c.name)));
+            // The error (if any) stays cached and is reported by each sample of the clip.
+            let _ = sources.clip(c);
+        })
+    });
+    Ok(())
 }
 
 /// Inputs the shard's samples read, with sizes and sha256 (generated scenes excluded).

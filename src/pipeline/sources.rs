@@ -1,7 +1,8 @@
 //! Inputs of the execution: background folders (DSEC or generated synthetic scenes), their
 //! rectify maps and calibration (cached per background), and snow clips (recordings or
-//! simulated snowfall, cached per clip). Caches are filled once, whoever asks first; their
-//! content does not depend on the order of requests.
+//! simulated snowfall, cached per clip; simulated clips are written to a scratch folder
+//! that is removed with the [`Sources`]). Caches are filled once, whoever asks first;
+//! their content does not depend on the order of requests.
 
 use super::plan::BackgroundTiming;
 use super::PipelineError;
@@ -31,6 +32,10 @@ pub struct Sources<'a> {
     backgrounds: Mutex<HashMap<String, Slot<BackgroundData>>>,
     /// One ONNX session per worker thread (a session runs one inference at a time).
     onnx: Vec<OnceLock<Result<Arc<OnnxSource>, String>>>,
+    /// Where the scratch folder of simulated clips is created (`<out>/.snowkey/tmp`).
+    scratch_root: PathBuf,
+    /// The scratch folder, created with the first simulated clip, removed on drop.
+    scratch: OnceLock<Result<tempfile::TempDir, String>>,
 }
 
 /// The recipe's ONNX depth network behind the on-disk cache (`<out>/.snowkey/depth-cache`).
@@ -49,6 +54,44 @@ impl<'a> Sources<'a> {
             clips: Mutex::default(),
             backgrounds: Mutex::default(),
             onnx: vec![OnceLock::new()],
+            scratch_root: out.join(".snowkey/tmp"),
+            scratch: OnceLock::new(),
+        }
+    }
+
+    /// Create the scratch folder of simulated clips under `dir` (the run's work folder,
+    /// which the next run clears should this one be killed).
+    pub fn with_scratch_root(mut self, dir: &Path) -> Self {
+        self.scratch_root = dir.to_path_buf();
+        self
+    }
+
+    /// Forget the snow clips and remove the scratch folder (once every sample has run).
+    pub fn release_clips(&mut self) {
+        self.clips
+            .get_mut()
+            .unwrap_or_else(|e| e.into_inner())
+            .clear();
+        if let Some(Ok(dir)) = self.scratch.take() {
+            let _ = dir.close();
+        }
+    }
+
+    fn scratch_dir(&self) -> Result<&Path, PipelineError> {
+        let r = self.scratch.get_or_init(|| {
+            std::fs::create_dir_all(&self.scratch_root)
+                .and_then(|_| {
+                    tempfile::Builder::new()
+                        .prefix("clips.")
+                        .tempdir_in(&self.scratch_root)
+                })
+                .map_err(|e| format!("{}: {e}", self.scratch_root.display()))
+        });
+        match r {
+            Ok(d) => Ok(d.path()),
+            Err(e) => Err(PipelineError::Stage(format!(
+                "scratch folder of snow clips: {e}"
+            ))),
         }
     }
 
@@ -250,14 +293,9 @@ impl<'a> Sources<'a> {
                 };
                 p.camera.contrast_on = cfg.contrast as f32;
                 p.camera.contrast_off = cfg.contrast as f32;
-                let events = crate::simulate::simulate_snow_to_events(&p)?;
-                Ok(ClipEvents::memory(
-                    events,
-                    cfg.size,
-                    p.start,
-                    p.start + p.duration,
-                    format!("sim:{}", clip.name),
-                ))
+                let h = crate::dataset::sample::sha256_bytes(clip.name.as_bytes());
+                let file = self.scratch_dir()?.join(format!("{}.h5", &h[..16]));
+                ClipEvents::simulated(&p, &file, format!("sim:{}", clip.name))
             }
             (
                 ClipKind::Recording {
