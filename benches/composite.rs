@@ -8,6 +8,8 @@
 #[path = "common/cputime.rs"]
 mod cputime;
 use cputime::CpuTime;
+#[path = "common/report.rs"]
+mod report;
 use criterion::measurement::Measurement;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use rand::{Rng, SeedableRng};
@@ -307,8 +309,12 @@ fn cli_file_to_file(c: &mut Criterion) {
 
 criterion_group! {
     name = cpu;
-    config = Criterion::default().with_measurement(CpuTime);
+    config = report::criterion().with_measurement(CpuTime);
     targets = cpu_benches
 }
-criterion_group!(wall, wall_benches);
+criterion_group! {
+    name = wall;
+    config = report::criterion();
+    targets = wall_benches
+}
 criterion_main!(cpu, wall);

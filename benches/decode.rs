@@ -8,6 +8,8 @@ mod cputime;
 #[path = "common/fixtures.rs"]
 mod fixtures;
 use cputime::CpuTime;
+#[path = "common/report.rs"]
+mod report;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use snowkey::io::prophesee::synth::{synthetic_stream, SynthOptions};
 use snowkey::io::prophesee::{
@@ -141,7 +143,7 @@ fn bench_files(c: &mut C) {
 
 criterion_group! {
     name = benches;
-    config = Criterion::default().with_measurement(CpuTime).without_plots();
+    config = report::criterion().with_measurement(CpuTime);
     targets = bench_synthetic, bench_fixtures, bench_files
 }
 criterion_main!(benches);

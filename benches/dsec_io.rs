@@ -5,6 +5,8 @@
 //! this bench with snowkey's writer if missing; `DSEC_BENCH_FILE` overrides it). Compare
 //! with `scripts/dsec_py_bench.py` on the same file (`make bench-dsec` runs both).
 
+#[path = "common/report.rs"]
+mod report;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use snowkey::io::dsec::{DsecEventFile, DsecWriteOptions, DsecWriter};
 use snowkey::{Events, Micros};
@@ -118,8 +120,7 @@ fn writes(c: &mut Criterion) {
 
 criterion_group! {
     name = benches;
-    // No plots: the plotters backend finds no font on a headless machine.
-    config = Criterion::default().without_plots();
+    config = report::criterion();
     targets = reads, writes
 }
 criterion_main!(benches);

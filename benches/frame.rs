@@ -7,6 +7,8 @@
 mod cputime;
 #[path = "common/fixtures.rs"]
 mod fixtures;
+#[path = "common/report.rs"]
+mod report;
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -222,7 +224,7 @@ fn depth_inference(c: &mut Criterion) {
 
 criterion_group! {
     name = benches;
-    config = Criterion::default().without_plots();
+    config = report::criterion();
     targets = frame_side, depth_inference
 }
 criterion_main!(benches);

@@ -1,6 +1,8 @@
 //! Driving-scene generator hot paths: one event-view step (307 200 rays + shading + log)
 //! and one 1440 x 1080 frame render.
 
+#[path = "common/report.rs"]
+mod report;
 use criterion::{criterion_group, criterion_main, Criterion};
 use snowkey::simulate::scene::render::View;
 use snowkey::simulate::scene::{SceneConfig, SceneSetup};
@@ -32,7 +34,7 @@ fn scene(c: &mut Criterion) {
 
 criterion_group! {
     name = benches;
-    config = Criterion::default().sample_size(10);
+    config = report::criterion().sample_size(10);
     targets = scene
 }
 criterion_main!(benches);

@@ -1,6 +1,8 @@
 //! Simulator throughput (one core: the simulators are single-threaded).
 //! `cargo bench --bench simulate -- --warm-up-time 1 --measurement-time 3`
 
+#[path = "common/report.rs"]
+mod report;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use snowkey::simulate::{simulate_snow, CameraParams, EventCamera, SnowParams};
 use snowkey::{Events, Micros, SensorSize};
@@ -135,8 +137,7 @@ fn cpu_throughput(_c: &mut Criterion) {
 
 criterion_group! {
     name = benches;
-    // criterion's plots need a system font backend this build does not have.
-    config = Criterion::default().without_plots();
+    config = report::criterion();
     targets = bench_snow, bench_camera, cpu_throughput
 }
 criterion_main!(benches);

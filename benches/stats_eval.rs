@@ -7,6 +7,8 @@
 #[path = "../tests/stats_fixture/mod.rs"]
 mod stats_fixture;
 
+#[path = "common/report.rs"]
+mod report;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use image::{Rgb, RgbImage};
 use snowkey::eval::baseline::{desnow, BaselineParams, Motion};
@@ -102,8 +104,7 @@ fn bench_baseline(c: &mut Criterion) {
 
 criterion_group! {
     name = benches;
-    // Criterion's own plots need a system font this machine may lack: numbers only.
-    config = Criterion::default().without_plots();
+    config = report::criterion();
     targets = bench_stats, bench_eval, bench_baseline
 }
 criterion_main!(benches);
