@@ -1,5 +1,7 @@
 # snowkey: the two commands a newcomer runs are `make demo` and `make test`.
 # Each does its own set-up first (Debian packages, a Python venv in .venv, ONNX Runtime).
+# Everything (demo, tests, clippy, benches) builds in ONE cargo profile, release, into
+# target/release: dependencies and HDF5 2.2.0's C sources are compiled once (docs/building.md).
 
 SHELL := /bin/bash
 VENV := .venv
@@ -17,14 +19,14 @@ DEMO_OUT ?= demo-out
 SNOWKEY_FIXTURES ?= $(firstword $(foreach d,$(CURDIR)/../shared/fixtures $(CURDIR)/../../shared/fixtures /work/shared/fixtures,$(if $(wildcard $(d)/README.md),$(abspath $(d)))))
 export SNOWKEY_FIXTURES
 
-.PHONY: setup apt venv build demo test test-rust test-python lint bench fuzz clean models
+.PHONY: setup apt venv build demo test test-rust test-python lint bench bench-smoke fuzz clean models
 
 setup: apt venv
 
 apt:
 	@missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then \
-	  echo "installing Debian packages:$$missing"; \
+	  echo "== installing Debian packages:$$missing (apt, ~1 min)"; \
 	  if [ "$$(id -u)" = 0 ]; then SUDO=; else SUDO=sudo; fi; \
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
 	fi
@@ -32,20 +34,23 @@ apt:
 venv: $(VENV)/.done
 
 $(VENV)/.done: py/requirements.txt
+	@echo "== creating the Python venv in $(VENV): h5py, onnxruntime, cmake, ... (pip, ~1-2 min)"
 	python3 -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q -r py/requirements.txt
 	touch $@
 
 build: setup
+	@[ -x target/release/snowkey ] || echo "== first build of snowkey (release): ~300 crates and HDF5 2.2.0 from source (cmake; ~BUILD_MIN min on 2 cores, of which HDF5 ~HDF5_MIN min)"
 	cargo build --release
 
 demo: build
 	ORT_DYLIB_PATH="$(ORT_LIB)" scripts/demo.sh $(DEMO_OUT)
 
+# --release: clippy's build scripts (HDF5's cmake build) are the release build's.
 lint: setup
 	cargo fmt --check
-	cargo clippy --all-targets -- -D warnings
+	cargo clippy --release --all-targets -- -D warnings
 
 # Test and bench models written by py/make_tiny_dpt.py (models/*.onnx are git-ignored).
 models: models/tiny_dpt.onnx
@@ -57,16 +62,23 @@ models/vit_dpt_like.onnx: py/make_tiny_dpt.py | venv
 	$(PY) py/make_tiny_dpt.py --kind vit --out $@
 
 test-rust: setup models
-	ORT_DYLIB_PATH="$(ORT_LIB)" cargo test
+	ORT_DYLIB_PATH="$(ORT_LIB)" cargo test --release
 
 test-python: setup models
-	cargo build
-	ORT_DYLIB_PATH="$(ORT_LIB)" SNOWKEY_BIN=$(abspath target/debug/snowkey) $(PY) -m pytest -q py/tests
+	cargo build --release
+	ORT_DYLIB_PATH="$(ORT_LIB)" SNOWKEY_BIN=$(abspath target/release/snowkey) $(PY) -m pytest -q py/tests
 
 test: lint test-rust test-python
 
+# Reports (HTML with plots, JSON estimates) land in target/criterion.
 bench: setup models/vit_dpt_like.onnx
-	ORT_DYLIB_PATH="$(ORT_LIB)" cargo bench
+	ORT_DYLIB_PATH="$(ORT_LIB)" cargo bench --bench '*'
+
+# Every bench once, briefly, through criterion's analysis, plots and reports (CI runs it;
+# `cargo bench -- --test` would skip the reports), with the composite inputs scaled down.
+bench-smoke: setup models/vit_dpt_like.onnx
+	ORT_DYLIB_PATH="$(ORT_LIB)" SNOWKEY_BENCH_SCALE=0.05 cargo bench --bench '*' -- \
+	  --warm-up-time 0.05 --measurement-time 0.1 --sample-size 10
 
 clean:
 	cargo clean

@@ -11,7 +11,7 @@ import hdf5plugin
 import numpy as np
 import pytest
 
-from conftest import REPO, run_snowkey
+from conftest import cargo_executable, run_snowkey
 
 MIX = np.uint64(0x9E3779B97F4A7C15)
 
@@ -33,10 +33,8 @@ def synth_events(n, rate=1_500_000, t_offset=52_248_000_000):
 
 
 def dsec_synth_bin():
-    exe = REPO / "target" / "debug" / "examples" / "dsec_synth"
-    if not exe.exists():
-        subprocess.run(["cargo", "build", "--example", "dsec_synth"], cwd=REPO, check=True)
-    return exe
+    """examples/dsec_synth.rs, release build, brought up to date by cargo."""
+    return cargo_executable("example", "dsec_synth")
 
 
 def test_h5py_reads_what_snowkey_writes(tmp_path):
