@@ -41,7 +41,7 @@ $(VENV)/.done: py/requirements.txt
 	touch $@
 
 build: setup
-	@[ -x target/release/snowkey ] || echo "== first build of snowkey (release): ~300 crates and HDF5 2.2.0 from source (cmake; ~BUILD_MIN min on 2 cores, of which HDF5 ~HDF5_MIN min)"
+	@[ -x target/release/snowkey ] || echo "== first build of snowkey (release): ~300 crates and HDF5 2.2.0 from source (~6-8 min on 2 idle cores, HDF5's cmake build ~3-4 min of it; much longer on a loaded machine)"
 	cargo build --release
 
 demo: build
