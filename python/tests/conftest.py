@@ -45,8 +45,6 @@ def small_recipe_text() -> str:
         (r"(?m)^frames = \d+", "frames = 3"),
         (r"clips = \{[^}]*\}", "clips = { train = 1, test = 1 }"),
         (r"(?m)^duration_ms = \d+", "duration_ms = 300"),
-        (r"(?m)^width = 1280", "width = 640"),
-        (r"(?m)^height = 720", "height = 480"),
     ]
     for pat, rep in subs:
         t, n = re.subn(pat, rep, t)

@@ -149,3 +149,20 @@ def test_augment_identity_and_flip():
     assert len(fast) == 2 * len(ev) and np.all(np.diff(fast["t"]) >= 0) and fast["t"].max() <= 5000
     with pytest.raises(ValueError, match="speed"):
         snowkey.augment(ev, src_size=(64, 48), dst_size=(64, 48), speed=0.0)
+
+
+def test_haze_matches_the_datasets_haze_images(small_dataset):
+    """`haze(gt, depth, A, beta)` of a generated sample against its haze_images PNG. The
+    demo's backgrounds are synthetic scenes hazed from the float render before the gt PNG
+    is quantised, so the haze of the uint8 gt may differ by one quantisation step (and by
+    no more); with the parameters swapped or A / beta changed it does not match."""
+    recipe, out = small_dataset
+    ds = snowkey.Dataset(recipe, "train", cache=out, hashes=False)
+    s = ds[0]
+    a, beta = s["meta"]["haze"]["A"], s["meta"]["haze"]["beta"]
+    got = snowkey.to_u8(snowkey.haze(s["gt_image"], s["depth"], a, beta)).astype(int)
+    want = s["haze_image"].astype(int)
+    assert np.abs(got - want).max() <= 1
+    assert (got == want).mean() > 0.9
+    other = snowkey.to_u8(snowkey.haze(s["gt_image"], s["depth"], min(1.0, a + 0.2), beta + 0.5)).astype(int)
+    assert np.abs(other - want).max() > 1
