@@ -105,7 +105,10 @@ fn every_recipe_in_recipes_validates() {
             snowkey().arg("validate").arg(&p).assert().success();
         }
     }
-    assert!(n >= 3, "recipes/ must hold demo.toml, dsec-snow.toml and dsec-snow-simulated.toml");
+    assert!(
+        n >= 3,
+        "recipes/ must hold demo.toml, dsec-snow.toml and dsec-snow-simulated.toml"
+    );
 }
 
 fn demo_text() -> String {

@@ -234,7 +234,11 @@ fn demo_test_split_occlusion_is_in_the_papers_band() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     let stats: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("stats/stats.json")).unwrap()).unwrap();
     let band = &stats["occluded_bands"][0];
