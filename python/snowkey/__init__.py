@@ -295,6 +295,7 @@ def generate(
     """Generate the recipe's dataset into ``out`` as ``snowkey generate`` does (same files,
     byte for byte). ``shard=(index, count)``; ``progress`` is called with a dict per event
     (``{"event": "started", "total", "done"}``, ``"preparing"``, ``"sample"`` with split,
-    sequence, name, error, ``"finishing"``), from worker threads. Returns the report."""
+    sequence, name, error, ``"finishing"``, ``"warning"`` with ``what``: e.g. a forced
+    lighting mode that contradicts ``auto``), from worker threads. Returns the report."""
     r = recipe if isinstance(recipe, Recipe) else Recipe(os.fspath(recipe))
     return _native.generate(r, os.fspath(out), jobs, shard, resume, force, no_stats, progress)

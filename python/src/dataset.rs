@@ -104,6 +104,10 @@ fn progress_dict<'py>(py: Python<'py>, p: &Progress) -> PyResult<Bound<'py, PyDi
             d.set_item("event", "finishing")?;
             d.set_item("what", w)?;
         }
+        Progress::Warning(w) => {
+            d.set_item("event", "warning")?;
+            d.set_item("what", w)?;
+        }
     }
     Ok(d)
 }
