@@ -172,8 +172,13 @@ fn empty_range_names_key_and_line() {
 #[test]
 fn unknown_split_is_rejected() {
     let t = demo_text().replace(
-        "clips = { train = 2, test = 1 }",
-        "clips = { train = 2, tset = 1 }",
+        "clips = { train = 3, test = 2 }",
+        "clips = { train = 3, tset = 2 }",
+    );
+    assert_ne!(
+        t,
+        demo_text(),
+        "the demo's clips line changed: update this test"
     );
     let (ok, err) = validate_text(&t);
     assert!(!ok);

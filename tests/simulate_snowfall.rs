@@ -140,7 +140,7 @@ fn distances_in_view_and_entering() {
 fn occluded(ev: &snowkey::Events, size: SensorSize, t0: i64, t1: i64) -> f64 {
     let mut hit = vec![false; size.pixels()];
     for i in 0..ev.len() {
-        let t = ev.t[i].0;
+        let t = ev.t[i];
         if t >= t0 - 500 && t <= t1 + 500 {
             hit[size.index(ev.x[i], ev.y[i])] = true;
         }
@@ -204,10 +204,10 @@ fn bad_physics_names_the_flag() {
     .starts_with("--snowfall: invalid value -1"));
     assert!(bad(Physics { screen_m: 0.1, ..d }).starts_with("--screen-m: invalid value 0.1"));
     assert!(bad(Physics {
-        aperture_mm: 150.0,
+        aperture_mm: 250.0,
         ..d
     })
-    .starts_with("--aperture-mm: invalid value 150"));
+    .starts_with("--aperture-mm: invalid value 250"));
 }
 
 /// The demo's test split alone (the same snowfall, augmentation and exposures as

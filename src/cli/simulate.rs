@@ -221,7 +221,7 @@ impl PhysicsArgs {
             ph.focal_px = f;
         }
         if let (Some(mm), Some(um)) = (self.lens_mm, self.pixel_pitch_um) {
-            if !(mm > 0.0 && um > 0.0) {
+            if !(mm.is_finite() && um.is_finite()) || mm <= 0.0 || um <= 0.0 {
                 bail!("--lens-mm {mm} / --pixel-pitch-um {um}: both must be > 0");
             }
             ph.focal_px = mm * 1000.0 / um;
@@ -230,7 +230,7 @@ impl PhysicsArgs {
             ph.aperture_mm = a;
         }
         if let (Some(n), Some(mm)) = (self.f_number, self.lens_mm) {
-            if !(n > 0.0) {
+            if !n.is_finite() || n <= 0.0 {
                 bail!("--f-number: invalid value {n}: must be > 0");
             }
             ph.aperture_mm = mm / n;

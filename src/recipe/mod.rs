@@ -163,7 +163,7 @@ pub enum BackgroundKind {
 #[serde(tag = "source", rename_all = "snake_case")]
 pub enum SnowSource {
     Recordings,
-    Simulated(SnowSimCfg),
+    Simulated(Box<SnowSimCfg>),
 }
 
 #[derive(Debug, Clone, Serialize)]

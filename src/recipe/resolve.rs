@@ -439,7 +439,7 @@ impl Cx<'_> {
                     )
                 })?;
                 let cfg = self.snow_sim(sim, splits, &mut out)?;
-                Ok((SnowSource::Simulated(cfg), out))
+                Ok((SnowSource::Simulated(Box::new(cfg)), out))
             }
             other => Err(self.err(
                 r.source.span(),

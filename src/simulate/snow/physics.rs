@@ -371,7 +371,7 @@ mod tests {
     fn locatelli_hobbs_relations() {
         // 1 mm melted: 0.5236 mg -> D = (0.5236 / 0.037)^(1/1.9) mm.
         let d = flake_diameter_mm(1.0);
-        assert!((d - (0.523_598_8f64 / 0.037).powf(1.0 / 1.9)).abs() < 1e-6);
+        assert!((d - (std::f64::consts::FRAC_PI_6 / 0.037).powf(1.0 / 1.9)).abs() < 1e-9);
         assert!((fall_speed_m_s(1.0) - 0.69).abs() < 1e-12);
         assert!(fall_speed_m_s(4.0) > fall_speed_m_s(1.0));
         assert!(flake_diameter_mm(0.05) >= 0.05);
