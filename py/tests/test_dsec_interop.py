@@ -55,7 +55,11 @@ def test_h5py_reads_what_snowkey_writes(tmp_path):
         assert f["t_offset"].dtype == np.int64
         ms = f["ms_to_idx"][:]
         assert ms.dtype == np.uint64
-        want_ms = np.searchsorted(t_rel, np.arange(t_rel[-1] // 1000 + 1) * 1000, side="left")
+        # Issue 18: the table runs to the recording's end (last event + 1 us), so DSEC's slicer
+        # serves a window up to it: ceil((t_last + 1) / 1000) + 1 entries, the tail = n.
+        entries = -(-(int(t_rel[-1]) + 1) // 1000) + 1
+        want_ms = np.searchsorted(t_rel, np.arange(entries) * 1000, side="left")
+        assert want_ms[-1] == n
         np.testing.assert_array_equal(ms, want_ms)
         # DSEC's filter: Blosc (32001) with zstd, byte shuffle, chunked.
         for name in ["x", "y", "t", "p", "label"]:
