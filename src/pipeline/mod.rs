@@ -123,3 +123,11 @@ pub fn write_file_atomic(path: &Path, bytes: &[u8]) -> Result<(), PipelineError>
         .map_err(|e| PipelineError::io(path, e.error))?;
     Ok(())
 }
+
+/// The pipeline's rayon pool of `jobs` threads (at least one).
+pub(crate) fn thread_pool(jobs: usize) -> Result<rayon::ThreadPool, PipelineError> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()
+        .map_err(|e| PipelineError::Stage(format!("thread pool: {e}")))
+}

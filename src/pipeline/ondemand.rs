@@ -92,10 +92,7 @@ impl<'a> OnDemand<'a> {
             .map(|s| &s.background)
             .filter(|b| seen.insert(b.name.clone()))
             .collect();
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(jobs.max(1))
-            .build()
-            .map_err(|e| PipelineError::Stage(format!("thread pool: {e}")))?;
+        let pool = super::thread_pool(jobs)?;
         pool.install(|| bgs.par_iter().try_for_each(|bg| self.sources.prepare(bg)))
     }
 

@@ -5,7 +5,7 @@ use super::manifest::{FailureEntry, InputEntry, Manifest, SampleEntry, SequenceE
 use super::plan::{self, Plan, SequencePlan};
 use super::sample::{SampleHashes, SampleJob};
 use super::sources::Sources;
-use super::{write_file_atomic, Options, PipelineError, Progress};
+use super::{thread_pool, write_file_atomic, Options, PipelineError, Progress};
 use crate::dataset::dsec;
 use crate::dataset::{sha256_file, SampleMeta, SampleNames};
 use crate::recipe::{BackgroundKind, ClipKind, DepthCfg, Layout, Recipe};
@@ -264,10 +264,7 @@ pub fn generate(
     let crash_at = env_usize("SNOWKEY_CRASH_AT");
     let fail = std::env::var("SNOWKEY_FAIL_SAMPLE").ok();
     let stop = AtomicBool::new(false);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(opts.jobs.max(1))
-        .build()
-        .map_err(|e| PipelineError::Stage(format!("thread pool: {e}")))?;
+    let pool = thread_pool(opts.jobs)?;
     let outcomes: Vec<Outcome> = pool.install(|| {
         tasks
             .par_iter()
@@ -408,10 +405,7 @@ fn finish_sequences(
             .or_default()
             .insert(e.name.clone(), e.hashes.clone());
     }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs.max(1))
-        .build()
-        .map_err(|e| PipelineError::Stage(format!("thread pool: {e}")))?;
+    let pool = thread_pool(jobs)?;
     let results: Vec<_> = pool.install(|| {
         seqs.par_iter()
             .map(|s| {
@@ -460,10 +454,7 @@ fn prepare_backgrounds(
         .map(|s| &s.background)
         .filter(|b| seen.insert(b.name.clone()))
         .collect();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs.max(1))
-        .build()
-        .map_err(|e| PipelineError::Stage(format!("thread pool: {e}")))?;
+    let pool = thread_pool(jobs)?;
     pool.install(|| {
         bgs.par_iter().try_for_each(|bg| {
             if matches!(bg.kind, BackgroundKind::Synthetic { .. }) {
@@ -489,10 +480,7 @@ fn prepare_clips(
         .map(|s| &s.snow)
         .filter(|c| matches!(c.kind, ClipKind::Simulated { .. }) && seen.insert(c.name.clone()))
         .collect();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs.max(1))
-        .build()
-        .map_err(|e| PipelineError::Stage(format!("thread pool: {e}")))?;
+    let pool = thread_pool(jobs)?;
     pool.install(|| {
         clips.par_iter().for_each(|c| {
             progress(Progress::Preparing(format!("snow clip {}", c.name)));
