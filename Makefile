@@ -42,7 +42,7 @@ $(VENV)/.done: py/requirements.txt
 
 build: setup
 	@[ -x target/release/snowkey ] || echo "== first build of snowkey (release): ~300 crates and HDF5 2.2.0 from source (~6-8 min on 2 idle cores, HDF5's cmake build ~3-4 min of it; much longer on a loaded machine)"
-	cargo build --release
+	cargo build --release --bin snowkey
 
 demo: build
 	ORT_DYLIB_PATH="$(ORT_LIB)" scripts/demo.sh $(DEMO_OUT)
@@ -64,8 +64,7 @@ models/vit_dpt_like.onnx: py/make_tiny_dpt.py | venv
 test-rust: setup models
 	ORT_DYLIB_PATH="$(ORT_LIB)" cargo test --release
 
-test-python: setup models
-	cargo build --release
+test-python: build models
 	ORT_DYLIB_PATH="$(ORT_LIB)" SNOWKEY_BIN=$(abspath target/release/snowkey) $(PY) -m pytest -q py/tests
 
 test: lint test-rust test-python test-python-pkg
@@ -78,7 +77,6 @@ python: setup
 	$(PIP) install -q --force-reinstall --no-deps $$(ls -t $(WHEEL_DIR)/snowkey-*.whl | head -n 1)
 
 test-python-pkg: python build
-	cargo clippy --release -p snowkey-python -- -D warnings
 	SNOWKEY_BIN=$(abspath target/release/snowkey) $(PY) -m pytest -q python/tests
 
 # Reports (HTML with plots, JSON estimates) land in target/criterion.
