@@ -10,7 +10,7 @@
 
 With --ref, also writes <out>.ref.bin: the Python onnxruntime output (float32, little
 endian, row-major [S, S]) for the deterministic input x[i] = sin(0.001 i) (flat index i
-over [1, 3, S, S]), used by tests/frame_onnx.rs to check snowkey's inference numbers.
+over [1, 3, S, S]), used by tests/it/frame_onnx.rs to check snowkey's inference numbers.
 """
 import argparse
 import pathlib

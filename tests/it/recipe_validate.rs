@@ -171,15 +171,14 @@ fn empty_range_names_key_and_line() {
 
 #[test]
 fn unknown_split_is_rejected() {
-    let t = demo_text().replace(
-        "clips = { train = 3, test = 2 }",
-        "clips = { train = 3, tset = 2 }",
-    );
-    assert_ne!(
-        t,
-        demo_text(),
-        "the demo's clips line changed: update this test"
-    );
+    // The demo's `clips = { train = N, test = M }` line, with the test split misspelt.
+    let demo = demo_text();
+    let clips = demo
+        .lines()
+        .find(|l| l.starts_with("clips = {") && l.contains("test ="))
+        .expect("the demo recipe has a `clips = { ..., test = N }` line");
+    let t = demo.replace(clips, &clips.replace("test =", "tset ="));
+    assert_ne!(t, demo);
     let (ok, err) = validate_text(&t);
     assert!(!ok);
     assert!(

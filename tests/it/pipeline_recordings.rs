@@ -4,8 +4,7 @@
 //! a recipe over a RAW recording and over the same events as `events.h5` gives the same
 //! samples.
 
-mod pipeline_common;
-use pipeline_common::*;
+use crate::pipeline_common::*;
 
 use snowkey::io::{create_sink, read_all, Format, OpenOptions};
 use snowkey::pipeline::clip::ClipEvents;

@@ -2,8 +2,7 @@
 //! any sharding, atomic + resumable samples after a kill, isolated failures, and refusal of
 //! an output folder holding another recipe's dataset.
 
-mod pipeline_common;
-use pipeline_common::*;
+use crate::pipeline_common::*;
 
 #[test]
 fn jobs_1_and_2_and_two_shards_give_identical_datasets() {

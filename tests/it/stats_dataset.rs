@@ -1,7 +1,7 @@
 //! `stats::compute` / `write_report` on fabricated datasets in both layouts.
 
-mod stats_fixture;
 
+use crate::stats_fixture;
 use snowkey::stats::{self, Layout};
 
 #[test]

@@ -1,9 +1,8 @@
 //! Streams longer than one merge block ([`BLOCK`] background events), and the reusable
 //! entry point [`composite_into`]: identical to the slow reference and to [`composite`].
 
-mod composite_common;
 
-use composite_common::*;
+use crate::composite_common::*;
 use rand::Rng;
 use snowkey::composite::{
     composite, composite_into, CompositeError, CompositeParams, Composited, Compositor, BLOCK,

@@ -4,10 +4,9 @@
 //! warns once per background; the `[background.lighting]` table wins over `auto`; bad
 //! lighting keys fail validation with `file:line:col`.
 
-mod pipeline_common;
 
 use assert_cmd::Command;
-use pipeline_common::*;
+use crate::pipeline_common::*;
 use serde_json::Value;
 use std::path::Path;
 

@@ -1,8 +1,7 @@
 //! `[depth] source = "onnx"` in `generate`: one session per worker thread, and the dataset
 //! is byte-identical for --jobs 1 and 2 (needs ORT_DYLIB_PATH, as `make test` sets it).
 
-mod pipeline_common;
-use pipeline_common::*;
+use crate::pipeline_common::*;
 
 use std::path::Path;
 use std::process::Command;

@@ -1,7 +1,7 @@
 //! `snowkey render events | xyt | sheet` on fabricated data.
 
-mod stats_fixture;
 
+use crate::stats_fixture;
 use assert_cmd::Command;
 
 fn snowkey() -> Command {

@@ -1,8 +1,7 @@
 //! The compositor against the slow reference in `composite_common` on randomized inputs.
 
-mod composite_common;
 
-use composite_common::*;
+use crate::composite_common::*;
 use rand::Rng;
 use snowkey::composite::{
     composite, coverage_to_u16, covered_us, CompositeParams, Composited, Compositor, Frame,

@@ -1,9 +1,8 @@
 //! `snowkey inspect` on the shared DSEC fixture (every figure of its expected JSON) and on
 //! files written by snowkey.
 
-mod dsec_common;
 use assert_cmd::Command;
-use dsec_common::{expected, fixture_seq};
+use crate::dsec_common::{expected, fixture_seq};
 use snowkey::io::dsec::{DsecWriteOptions, DsecWriter};
 use snowkey::io::evsnow_h5::write_evsnow_h5;
 use snowkey::Events;

@@ -1,11 +1,11 @@
 //! DSEC reader/writer: the shared fixture, round trips, the window rule against a brute
 //! force slice, streaming sources.
 
+use crate::dsec_common;
 use snowkey::io::dsec::{DsecEventFile, DsecWriteOptions, DsecWriter, DSEC_SENSOR};
 use snowkey::io::EventSource;
 use snowkey::{Events, Micros};
-mod dsec_common;
-use dsec_common::fixture_seq;
+use crate::dsec_common::fixture_seq;
 
 fn sums(ev: &Events) -> (u64, u64, i128, u64) {
     (

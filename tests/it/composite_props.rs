@@ -1,8 +1,7 @@
 //! Property tests of the compositor (spec/compositing.md §4–§6).
 
-mod composite_common;
 
-use composite_common::*;
+use crate::composite_common::*;
 use proptest::prelude::*;
 use snowkey::composite::{
     composite, Blend, CompositeParams, Composited, Compositor, Frame, Polarity,

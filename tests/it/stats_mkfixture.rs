@@ -1,7 +1,7 @@
 //! Writes a fixture dataset to $SNOWKEY_FIXTURE_OUT when set (for Python tests and manual
 //! runs); otherwise checks that building the fixture twice gives identical files.
 
-mod stats_fixture;
+use crate::stats_fixture;
 
 #[test]
 fn fixture_is_deterministic_and_can_be_exported() {

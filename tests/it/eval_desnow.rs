@@ -1,8 +1,8 @@
 //! `snowkey desnow --method model-based` writes predictions that `eval` scores, and they
 //! undo the fabricated flakes (which follow the baseline's own event model).
 
-mod stats_fixture;
 
+use crate::stats_fixture;
 use assert_cmd::Command;
 use std::path::Path;
 

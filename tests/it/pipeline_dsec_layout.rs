@@ -3,8 +3,7 @@
 //! sequence's events.h5 equal to the samples' windows by the overlap rule, identity
 //! calibration, and `snowkey inspect` reading the sequence folder.
 
-mod pipeline_common;
-use pipeline_common::*;
+use crate::pipeline_common::*;
 
 use assert_cmd::Command;
 use snowkey::dataset::dsec;

@@ -1,7 +1,7 @@
 //! `snowkey eval` end to end: scores, JSON, CSV, and the errors for bad prediction folders.
 
-mod stats_fixture;
 
+use crate::stats_fixture;
 use assert_cmd::Command;
 use std::path::Path;
 

@@ -7,8 +7,7 @@ use snowkey::io::dsec::{
 use snowkey::io::evsnow_h5::{write_evsnow_h5, EvsnowH5Reader, EvsnowH5Writer};
 use snowkey::io::EventSource;
 use snowkey::{Events, Micros};
-mod dsec_common;
-use dsec_common::fixture_seq;
+use crate::dsec_common::fixture_seq;
 
 #[test]
 fn fixture_sequence_metadata() {
