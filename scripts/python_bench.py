@@ -2,12 +2,13 @@
 
     python scripts/python_bench.py [--out DIR] [--rounds N]
 
-(a) `snowkey.Dataset(recipe, "train")[i]` (hashes=False, as in a training loop) in this
-    process and in `multiprocessing` pools of 1 and 2 forked workers, against reading the
+(a) `snowkey.Dataset(recipe, "train")[i]` (hashes=False, as in a training loop; also with
+    metrics=False) in this process, and in `multiprocessing` pools of 1 and 2 forked workers
+    (metrics=False), against reading the
     same samples from the dataset `snowkey generate` wrote, with EVSnow's loader conventions
     (h5py events, PNG decode of masked / gt / haze images and mask, voxel .npy). The recipe
-    is recipes/demo.toml reduced (2 train sequences of 2 frames, 1 scene of 3 frames, 1 snow
-    clip of 300 ms, same keys otherwise); depth "known".
+    is recipes/demo.toml reduced by python/tests/reduced_recipe.py (2 train sequences of 2
+    frames, 1 scene of 3 frames, 1 snow clip of 300 ms, same keys otherwise); depth "known".
 (b) Call overhead: `snowkey.composite` on ~10 k events (5 k background + 5 k snow from the
     DSEC fixture) against `snowkey::composite::composite` timed in-process by
     `cargo run --release --example composite_call` on the same windows.
@@ -18,9 +19,9 @@ import argparse
 import multiprocessing as mp
 import os
 import pathlib
-import re
 import statistics
 import subprocess
+import sys
 import time
 
 import h5py
@@ -30,25 +31,18 @@ from PIL import Image
 import snowkey
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "python" / "tests"))
+from reduced_recipe import reduced_recipe_text  # noqa: E402  (the tests' recipe reduction)
+
 FIXTURES = pathlib.Path(os.environ.get("SNOWKEY_FIXTURES", "/work/shared/fixtures"))
 DSEC_H5 = FIXTURES / "dsec" / "zurich_synth_00_a" / "events" / "left" / "events.h5"
 
 
 def reduced_recipe() -> str:
-    t = (REPO / "recipes" / "demo.toml").read_text()
-    subs = [
-        (r"(\[splits\.train\]\n)sequences = \d+", r"\1sequences = 2"),
-        (r"(\[splits\.test\]\n)sequences = \d+", r"\1sequences = 1"),
-        (r"scenes = \{[^}]*\}", "scenes = { train = 1, test = 1 }"),
-        (r"(?m)^frames = \d+", "frames = 3"),
-        (r"clips = \{[^}]*\}", "clips = { train = 1, test = 1 }"),
-        (r"(?m)^duration_ms = \d+", "duration_ms = 300"),
-    ]
-    for pat, rep in subs:
-        t, n = re.subn(pat, rep, t)
-        if n < 1:
-            raise SystemExit(f"recipes/demo.toml no longer matches {pat}")
-    return t
+    """2 train sequences of 2 frames (4 samples), 1 test sequence, 3-frame scenes, one
+    300 ms snow clip per split at the demo's sensor size and snowfall."""
+    return reduced_recipe_text(train_sequences=2, test_sequences=1, train_frames=2, test_frames=2,
+                               clip_ms=300)
 
 
 def load_files(out: pathlib.Path, seq: str, name: str) -> dict:
@@ -79,9 +73,10 @@ def _get(i):
 
 
 def rate(fn, n):
-    t = time.perf_counter()
+    """(samples per second of wall time, CPU seconds of this process per sample)."""
+    t, c = time.perf_counter(), time.process_time()
     fn()
-    return n / (time.perf_counter() - t)
+    return n / (time.perf_counter() - t), (time.process_time() - c) / n
 
 
 def bench_dataset(out: pathlib.Path, rounds: int):
@@ -92,11 +87,14 @@ def bench_dataset(out: pathlib.Path, rounds: int):
         subprocess.run([str(REPO / "target" / "release" / "snowkey"), "generate", str(recipe),
                         "--out", str(out), "--jobs", "2"], check=True, capture_output=True)
         print(f"generate: {time.perf_counter() - t:.1f} s")
-    ds = snowkey.Dataset(recipe, "train", cache=out, hashes=False)
+    t = time.perf_counter()
+    full = snowkey.Dataset(recipe, "train", cache=out, hashes=False)
+    full[0]  # warm: scenes, snow clips (simulated once into the cache) and depth
+    print(f"first sample (clip simulation or clip cache): {time.perf_counter() - t:.1f} s")
+    ds = snowkey.Dataset(recipe, "train", cache=out, hashes=False, metrics=False)
     names = ds.names()
     n = len(ds)
-    ds[0]  # warm: scenes, snow clips and depth in the cache
-    print(f"(a) {n} train samples, 640 x 480; samples/s per round")
+    print(f"(a) {n} train samples, 640 x 480; samples/s per round (CPU s per sample, this process)")
     ctx = mp.get_context("fork")
     with ctx.Pool(1, initializer=_init, initargs=(ds,)) as p1, \
          ctx.Pool(2, initializer=_init, initargs=(ds,)) as p2:
@@ -104,17 +102,22 @@ def bench_dataset(out: pathlib.Path, rounds: int):
         p2.map(_get, range(n))
         rows = []
         for r in range(rounds):
-            f = rate(lambda: [load_files(out, s, m) for s, m in names], n)
-            a = rate(lambda: [ds[i] for i in range(n)], n)
-            w1 = rate(lambda: p1.map(_get, range(n), chunksize=1), n)
-            w2 = rate(lambda: p2.map(_get, range(n), chunksize=1), n)
-            rows.append((f, a, w1, w2))
-            print(f"  round {r}: files {f:.2f}  on-the-fly {a:.2f}  pool(1) {w1:.2f}  pool(2) {w2:.2f}"
-                  f"  | on-the-fly/files {a / f:.2f}  pool(2)/pool(1) {w2 / w1:.2f}")
-    med = lambda k: statistics.median(k)  # noqa: E731
-    print(f"  median ratios: on-the-fly/files {med([a / f for f, a, _, _ in rows]):.2f}, "
-          f"pool(2)/pool(1) {med([w2 / w1 for _, _, w1, w2 in rows]):.2f}, "
-          f"pool(2)/in-process {med([w2 / a for _, a, _, w2 in rows]):.2f}")
+            f, fc = rate(lambda: [load_files(out, s, m) for s, m in names], n)
+            a, ac = rate(lambda: [full[i] for i in range(n)], n)
+            b, bc = rate(lambda: [ds[i] for i in range(n)], n)
+            w1, _ = rate(lambda: p1.map(_get, range(n), chunksize=1), n)
+            w2, _ = rate(lambda: p2.map(_get, range(n), chunksize=1), n)
+            rows.append((f, a, b, w1, w2, fc, ac, bc))
+            print(f"  round {r}: files {f:.2f} ({fc:.3f})  on-the-fly {a:.2f} ({ac:.3f})"
+                  f"  metrics=False {b:.2f} ({bc:.3f})  pool(1) {w1:.2f}  pool(2) {w2:.2f}"
+                  f"  | on-the-fly/files {a / f:.2f}, metrics=False {b / f:.2f}  pool(2)/pool(1) {w2 / w1:.2f}"
+                  f"  CPU ratio files/metrics=False {fc / bc:.2f}")
+    med = statistics.median
+    print(f"  median ratios: on-the-fly/files {med([r[1] / r[0] for r in rows]):.2f}, "
+          f"metrics=False/files {med([r[2] / r[0] for r in rows]):.2f}, "
+          f"pool(2)/pool(1) {med([r[4] / r[3] for r in rows]):.2f}, "
+          f"pool(2)/in-process {med([r[4] / r[2] for r in rows]):.2f}, "
+          f"CPU per sample files/metrics=False {med([r[5] / r[7] for r in rows]):.2f}")
 
 
 def bench_call(rounds: int, reps: int = 50):

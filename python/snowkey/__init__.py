@@ -188,7 +188,7 @@ def composite(
         b = float(brightness)  # type: ignore[arg-type]
         if not 0.0 <= b <= 1.0:
             raise ValueError(f"brightness {b}: snow brightness must be in [0, 1]")
-        bright = np.full(lum.shape, b)
+        bright = b  # filled in Rust (no plane built here)
     else:
         bright = _plane(brightness, "brightness")
     keep = None if keep_probability is None else _plane(keep_probability, "keep_probability")
@@ -250,35 +250,72 @@ def augment(
     *,
     src_size: Tuple[int, int],
     dst_size: Tuple[int, int],
-    speed: float = 1.0,
-    flip: bool = False,
-    offsets_us: Sequence[int] = (0,),
-    rotation_deg: Union[float, Sequence[float]] = 0.0,
-    scale: Union[float, Sequence[float]] = 1.0,
-    translate_px: Union[Tuple[float, float], Sequence[Tuple[float, float]]] = (0.0, 0.0),
+    speed: Optional[float] = None,
+    flip: Optional[bool] = None,
+    density: Optional[int] = None,
+    offsets_us: Optional[Sequence[int]] = None,
+    rotation_deg: Optional[Union[float, Sequence[float]]] = None,
+    scale: Optional[Union[float, Sequence[float]]] = None,
+    translate_px: Optional[Union[Tuple[float, float], Sequence[Tuple[float, float]]]] = None,
     t_seq_us: int = 0,
+    recipe: Optional[Union[Recipe, PathLike]] = None,
+    seed: Optional[int] = None,
+    sequence: str = "",
 ) -> np.ndarray:
     """Augment snow events (spec/compositing.md §3): time map ``(t - o_i) / speed +
-    t_seq_us``, horizontal flip, and per density layer ``i`` the placement from
-    ``src_size`` onto ``dst_size`` with its jitter (rotation, scale, translation); layers
-    merged in time order. One layer per entry of ``offsets_us``; jitter values are one for
-    all layers or one per layer."""
-    k = len(offsets_us)
-    if k < 1:
-        raise ValueError("offsets_us: give at least one layer offset")
+    t_seq_us``, horizontal flip, and per density layer
+    ``i`` the placement from ``src_size`` onto ``dst_size`` with its jitter (rotation,
+    scale, translation); layers merged in time order.
 
-    def per_layer(v: Any, name: str, pair: bool = False) -> list:
+    Without ``recipe`` every draw not given is the identity (speed 1, no flip, one layer
+    per entry of ``offsets_us``, default one layer at offset 0). With ``recipe``, what is
+    not given is drawn from the recipe's ``[augment]`` bounds as ``generate`` draws it for
+    a sequence named ``sequence``: with ``seed=None`` (the recipe's seed) exactly the
+    sequence's draws, another ``seed`` a fresh draw within the bounds. ``density`` layers
+    (given or drawn); ``offsets_us`` one per layer (default: 0 for every layer; give
+    distinct offsets into a long clip to decorrelate the layers). Jitter values are one
+    for all layers or one per layer."""
+    drawn: Optional[dict] = None
+    if recipe is not None:
+        r = recipe if isinstance(recipe, Recipe) else Recipe(os.fspath(recipe))
+        s = r.seed if seed is None else int(seed)
+        if s < 0:
+            raise ValueError(f"seed = {s}: must be >= 0")
+        drawn = _native.draw_augment(r, s, sequence)
+    elif seed is not None:
+        raise ValueError("seed: draws need a recipe (recipe=...) for their bounds")
+    if density is None:
+        density = len(offsets_us) if offsets_us is not None else (drawn["density"] if drawn else 1)
+    k = int(density)
+    if k < 1:
+        raise ValueError(f"density = {k}: give at least one layer")
+    if offsets_us is None:
+        offsets_us = [0] * k
+    if len(offsets_us) != k:
+        raise ValueError(f"offsets_us: {len(offsets_us)} values for {k} layers")
+    if speed is None:
+        speed = drawn["speed"] if drawn else 1.0
+    if flip is None:
+        flip = drawn["flip"] if drawn else False
+
+    def jitter(i: int) -> list:
+        j = drawn["jitter"] if drawn else []
+        return list(j[i]) if i < len(j) else [0.0, 1.0, 0.0, 0.0]
+
+    def per_layer(v: Any, name: str, col: int, pair: bool = False) -> list:
+        if v is None:
+            return [jitter(i)[col:col + 2] if pair else jitter(i)[col] for i in range(k)]
         is_one = (not pair and np.isscalar(v)) or (pair and len(v) == 2 and np.isscalar(v[0]))
         vals = [v] * k if is_one else list(v)
         if len(vals) != k:
             raise ValueError(f"{name}: {len(vals)} values for {k} layers")
         return vals
 
-    rot = per_layer(rotation_deg, "rotation_deg")
-    sc = per_layer(scale, "scale")
-    tr = per_layer(translate_px, "translate_px", pair=True)
-    layers = [(int(o), float(r), float(s), float(t[0]), float(t[1])) for o, r, s, t in zip(offsets_us, rot, sc, tr)]
-    return _native.augment(_cols(snow), tuple(src_size), tuple(dst_size), speed, flip, layers, t_seq_us)
+    rot = per_layer(rotation_deg, "rotation_deg", 0)
+    sc = per_layer(scale, "scale", 1)
+    tr = per_layer(translate_px, "translate_px", 2, pair=True)
+    layers = [(int(o), float(r_), float(s_), float(t[0]), float(t[1])) for o, r_, s_, t in zip(offsets_us, rot, sc, tr)]
+    return _native.augment(_cols(snow), tuple(src_size), tuple(dst_size), float(speed), bool(flip), layers, t_seq_us)
 
 
 def generate(

@@ -44,10 +44,12 @@ def haze(image: npt.ArrayLike, depth: npt.ArrayLike, A: float, beta: float) -> n
 def snowy(hazy: npt.ArrayLike, matte: npt.ArrayLike, brightness: Union[float, npt.ArrayLike],
           alpha: float = 0.9, blend: str = "over") -> npt.NDArray[np.float64]: ...
 def augment(
-    snow: Events, *, src_size: Tuple[int, int], dst_size: Tuple[int, int], speed: float = 1.0, flip: bool = False,
-    offsets_us: Sequence[int] = (0,), rotation_deg: Union[float, Sequence[float]] = 0.0,
-    scale: Union[float, Sequence[float]] = 1.0,
-    translate_px: Union[Tuple[float, float], Sequence[Tuple[float, float]]] = (0.0, 0.0), t_seq_us: int = 0,
+    snow: Events, *, src_size: Tuple[int, int], dst_size: Tuple[int, int], speed: Optional[float] = None,
+    flip: Optional[bool] = None, density: Optional[int] = None, offsets_us: Optional[Sequence[int]] = None,
+    rotation_deg: Optional[Union[float, Sequence[float]]] = None,
+    scale: Optional[Union[float, Sequence[float]]] = None,
+    translate_px: Optional[Union[Tuple[float, float], Sequence[Tuple[float, float]]]] = None, t_seq_us: int = 0,
+    recipe: Optional[Union[Recipe, PathLike]] = None, seed: Optional[int] = None, sequence: str = "",
 ) -> np.ndarray: ...
 def generate(
     recipe: Union[Recipe, PathLike], out: PathLike, *, jobs: int = 1, shard: Optional[Tuple[int, int]] = None,

@@ -33,9 +33,12 @@ class Dataset:
 
     ``cache``: the folder in the role of ``generate --out`` for synthetic scenes and the
     ONNX depth cache (default ``$XDG_CACHE_HOME/snowkey/<name>-<hash>``); pass a dataset
-    folder ``generate`` wrote to reuse its scenes. ``hashes``: fill ``meta["hashes"]`` as
-    generate does (encodes the files in a temporary folder; ``False`` is faster and leaves
-    it empty). ``threads``: Rust threads per process. ``prepare``: generate the split's
+    folder ``generate`` wrote to reuse its scenes. Simulated snow clips are kept in
+    ``<cache>/.snowkey/clips`` (simulated once, then shared by later datasets, workers and
+    processes). ``hashes``: fill ``meta["hashes"]`` as generate does (encodes the files in
+    a temporary folder; ``False`` is faster and leaves it empty). ``metrics``: compute
+    ``meta["metrics"]`` (PSNR and SSIM of the snowy image, as generate writes them);
+    ``False`` saves ~15 % of a sample and leaves both ``None``. ``threads``: Rust threads per process. ``prepare``: generate the split's
     synthetic scenes now (else on first use of each). Picklable; safe in forked and
     spawned workers (the native state is rebuilt in a new process).
     """
@@ -48,6 +51,7 @@ class Dataset:
         epoch: int = 0,
         cache: Optional[PathLike] = None,
         hashes: bool = True,
+        metrics: bool = True,
         threads: int = 1,
         prepare: bool = True,
     ) -> None:
@@ -58,6 +62,7 @@ class Dataset:
         self.epoch = int(epoch)
         self.cache = os.fspath(cache) if cache is not None else _default_cache(self.recipe)
         self.hashes = bool(hashes)
+        self.metrics = bool(metrics)
         self.threads = int(threads)
         self._native: Optional[_native.NativeDataset] = None
         self._pid: Optional[int] = None
@@ -93,7 +98,7 @@ class Dataset:
             i += n
         if not 0 <= i < n:
             raise IndexError(f"index {index} is out of range: split `{self.split}` has {n} samples")
-        d = self._get_native().get(i, self.epoch, self.hashes)
+        d = self._get_native().get(i, self.epoch, self.hashes, self.metrics)
         d["meta"] = json.loads(d["meta"])
         if self.epoch != 0:
             d["meta"]["epoch"] = self.epoch
@@ -106,6 +111,7 @@ class Dataset:
             "epoch": self.epoch,
             "cache": self.cache,
             "hashes": self.hashes,
+            "metrics": self.metrics,
             "threads": self.threads,
             "len": self._len,
         }
@@ -116,6 +122,7 @@ class Dataset:
         self.epoch = s["epoch"]
         self.cache = s["cache"]
         self.hashes = s["hashes"]
+        self.metrics = s["metrics"]
         self.threads = s["threads"]
         self._len = s["len"]
         self._native = None
@@ -129,22 +136,57 @@ class Dataset:
 VOXEL_ZERO_BOTTOM_ROWS = 50
 
 
-def evsnow_tensors(sample: Dict[str, Any]) -> Tuple[np.ndarray, np.ndarray]:
-    """EVSnow's network input (13 x H x W float32: the masked image normalised by its own
-    mean and std, then the 10 voxel bins with non-zero cells normalised to zero mean and
-    unit std and the bottom 50 rows zeroed) and target (3 x H x W float32, the ground
-    truth in [0, 1]), as its loader builds them. ``sample`` is a :class:`Dataset` item or
-    any dict with ``masked_image``, ``gt_image`` and ``voxel``."""
-    img = np.asarray(sample["masked_image"], dtype=np.float32) / 255.0
-    std = float(img.std())
-    img = (img - float(img.mean())) / (std if std > 0 else 1.0)
+def _loader_image(img: Any, channels: str) -> np.ndarray:
+    """An 8-bit RGB image as EVSnow's ``load_img(path, isgray=False)`` returns it: float32
+    in [0, 1]; ``channels="loader"`` keeps its channel order (it converts BGR to RGB twice,
+    once in ``load_img`` and once in ``process_img``, so the planes come out B, G, R)."""
+    a = np.asarray(img)
+    if a.ndim != 3 or a.shape[2] != 3:
+        raise ValueError(f"image: shape {a.shape}; expected (H, W, 3)")
+    if channels == "loader":
+        a = a[:, :, ::-1]
+    elif channels != "rgb":
+        raise ValueError(f'channels = {channels!r}: expected "loader" or "rgb"')
+    return np.clip(a.astype(np.float32) / np.float32(255.0), 0, 1)
+
+
+def evsnow_tensors(
+    sample: Dict[str, Any], *, channels: str = "loader", with_stats: bool = False
+) -> Union[Tuple[np.ndarray, np.ndarray], Tuple[np.ndarray, np.ndarray, np.float32, np.float32]]:
+    """EVSnow's network input and target as its loader (``evsnow/dataset.py``,
+    ``DatasetTrain`` / ``DSECTest`` before the training crop and rotations) builds them:
+
+    - the masked image as float32 in [0, 1], normalised by its own mean and std (one of
+      each over all pixels and channels, numpy's population std);
+    - the voxel grid (float32) with its non-zero cells normalised to zero mean and unit
+      std (when that std is > 0), then the bottom 50 rows zeroed;
+    - input = image and voxel concatenated on the channel axis, 13 x H x W float32;
+    - target = the ground truth normalised with the **input's** mean and std, 3 x H x W.
+
+    ``channels="loader"`` gives the image planes in the loader's order (B, G, R, from its
+    double BGR -> RGB conversion); ``"rgb"`` in R, G, B. ``with_stats`` also returns the
+    mean and std (as the loader does). One deviation: a constant image (std 0) is divided
+    by 1 instead of 0. ``sample`` is a :class:`Dataset` item or any dict with
+    ``masked_image``, ``gt_image`` and ``voxel``."""
+    img = _loader_image(sample["masked_image"], channels)
+    gt = _loader_image(sample["gt_image"], channels)
+    mean, std = img.mean(), img.std()
+    div = std if std > 0 else np.float32(1.0)
+    img = (img - mean) / div
+    gt = (gt - mean) / div
     vox = np.array(sample["voxel"], dtype=np.float32, copy=True)
-    nz = vox != 0
-    if nz.any():
+    if vox.ndim != 3 or vox.shape[:2] != img.shape[:2]:
+        raise ValueError(f"voxel: shape {vox.shape}; expected ({img.shape[0]}, {img.shape[1]}, bins)")
+    nz = np.nonzero(vox)
+    if nz[0].size > 0:
         vals = vox[nz]
-        m, s = float(vals.mean()), float(vals.std())
-        vox[nz] = (vals - m) / (s if s > 0 else 1.0)
+        m, s = vals.mean(), vals.std()
+        if s > 0:
+            vox[nz] = (vals - m) / s
     vox[-VOXEL_ZERO_BOTTOM_ROWS:, :, :] = 0.0
-    x = np.concatenate([img.transpose(2, 0, 1), vox.transpose(2, 0, 1)], axis=0)
-    y = (np.asarray(sample["gt_image"], dtype=np.float32) / 255.0).transpose(2, 0, 1)
-    return np.ascontiguousarray(x, dtype=np.float32), np.ascontiguousarray(y, dtype=np.float32)
+    x = np.concatenate([img, vox], axis=-1).transpose(2, 0, 1)
+    y = gt.transpose(2, 0, 1)
+    x, y = np.ascontiguousarray(x, dtype=np.float32), np.ascontiguousarray(y, dtype=np.float32)
+    if with_stats:
+        return x, y, np.float32(mean), np.float32(std)
+    return x, y

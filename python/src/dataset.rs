@@ -7,6 +7,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use snowkey::pipeline::{self, OnDemand, Options, Progress, ShardRef};
 use snowkey::recipe;
+use std::mem::ManuallyDrop;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
@@ -74,6 +75,26 @@ impl Recipe {
     fn __repr__(&self) -> String {
         format!("Recipe({:?}, name={:?})", self.inner.path, self.inner.name)
     }
+}
+
+/// The augmentation draws `generate` makes for a sequence named `sequence` with seed
+/// `seed` (the recipe's seed: exactly what it drew for that sequence; another seed: a
+/// fresh draw within the recipe's bounds): speed, density, flip and one placement jitter
+/// `(rotation_deg, scale, tx, ty)` per density layer.
+#[pyfunction]
+pub fn draw_augment<'py>(
+    py: Python<'py>,
+    recipe: &Recipe,
+    seed: u64,
+    sequence: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = pipeline::plan::draw_sequence_seeded(&recipe.inner, seed, sequence, None);
+    let out = PyDict::new(py);
+    out.set_item("speed", d.speed)?;
+    out.set_item("density", d.density)?;
+    out.set_item("flip", d.flip)?;
+    out.set_item("jitter", d.jitter)?;
+    Ok(out)
 }
 
 fn progress_dict<'py>(py: Python<'py>, p: &Progress) -> PyResult<Bound<'py, PyDict>> {
@@ -201,13 +222,30 @@ self_cell::self_cell!(
 /// The native part of `snowkey.Dataset`: the plan and input caches of one recipe.
 #[pyclass(module = "snowkey._native", frozen)]
 pub struct NativeDataset {
-    planned: Planned,
+    /// Dropped only in the process that built it (see `Drop`).
+    planned: ManuallyDrop<Planned>,
     /// The dataset's own rayon pool (a forked child must not touch the parent's global
     /// pool, whose threads it does not have; the Python side rebuilds this object after
     /// a fork).
-    pool: rayon::ThreadPool,
+    pool: ManuallyDrop<rayon::ThreadPool>,
+    pid: u32,
     split: String,
     len: usize,
+}
+
+impl Drop for NativeDataset {
+    /// A copy inherited through `fork` (a DataLoader worker replacing it with its own) is
+    /// leaked, not dropped: its caches' files (scratch folders) and its pool's threads
+    /// belong to the parent process, which still uses them.
+    fn drop(&mut self) {
+        if std::process::id() == self.pid {
+            // SAFETY: dropped once, here, and never used again.
+            unsafe {
+                ManuallyDrop::drop(&mut self.planned);
+                ManuallyDrop::drop(&mut self.pool);
+            }
+        }
+    }
 }
 
 #[pymethods]
@@ -241,8 +279,9 @@ impl NativeDataset {
             Ok((planned, len))
         })?;
         Ok(Self {
-            planned,
-            pool,
+            planned: ManuallyDrop::new(planned),
+            pool: ManuallyDrop::new(pool),
+            pid: std::process::id(),
             split,
             len,
         })
@@ -264,19 +303,20 @@ impl NativeDataset {
     }
 
     /// Sample `index` at `epoch` as a dict of arrays (+ `meta` as JSON text).
-    #[pyo3(signature = (index, epoch, hashes))]
+    #[pyo3(signature = (index, epoch, hashes, metrics=true))]
     fn get<'py>(
         &self,
         py: Python<'py>,
         index: usize,
         epoch: u64,
         hashes: bool,
+        metrics: bool,
     ) -> PyResult<Bound<'py, PyDict>> {
         let od = self.planned.borrow_dependent();
         let split = self.split.as_str();
-        let pool = &self.pool;
+        let pool: &rayon::ThreadPool = &self.pool;
         let (s, meta) = guarded(py, || {
-            let s = pool.install(|| od.compute(split, index, epoch, hashes))?;
+            let s = pool.install(|| od.compute(split, index, epoch, hashes, metrics))?;
             let meta = serde_json::to_string(&s.meta).map_err(|e| value(e.to_string()))?;
             Ok((s, meta))
         })?;

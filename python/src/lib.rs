@@ -46,6 +46,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ops::augment, m)?)?;
     m.add_class::<dataset::Recipe>()?;
     m.add_function(wrap_pyfunction!(dataset::generate, m)?)?;
+    m.add_function(wrap_pyfunction!(dataset::draw_augment, m)?)?;
     m.add_class::<dataset::NativeDataset>()?;
     Ok(())
 }

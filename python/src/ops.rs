@@ -13,7 +13,19 @@ use snowkey::io::images::{Grey, Rgb};
 fn plane(a: &PyReadonlyArray2<'_, f64>) -> (usize, usize, Vec<f64>) {
     let v = a.as_array();
     let (h, w) = v.dim();
-    (w, h, v.iter().copied().collect())
+    // A C-contiguous plane is one memcpy; any other layout is gathered in row-major order.
+    let data = match v.as_slice() {
+        Some(s) => s.to_vec(),
+        None => v.iter().copied().collect(),
+    };
+    (w, h, data)
+}
+
+/// The snow brightness: one value for every pixel, or an (H, W) plane.
+#[derive(FromPyObject)]
+pub enum Brightness<'py> {
+    Uniform(f64),
+    Plane(PyReadonlyArray2<'py, f64>),
 }
 
 fn sensor(w: usize, h: usize, what: &str) -> Result<SensorSize> {
@@ -79,7 +91,7 @@ pub fn composite<'py>(
     background: Columns<'py>,
     snow: Columns<'py>,
     luminance: PyReadonlyArray2<'py, f64>,
-    brightness: PyReadonlyArray2<'py, f64>,
+    brightness: Brightness<'py>,
     contrast: f64,
     overlap_window_us: i64,
     max_occlusion_us: i64,
@@ -95,13 +107,19 @@ pub fn composite<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let (w, h, lum) = plane(&luminance);
     let size = sensor(w, h, "luminance")?;
-    let (bw, bh, bright) = plane(&brightness);
-    if (bw, bh) != (w, h) {
-        return Err(value(format!(
-            "brightness is {bw} x {bh} but the luminance is {w} x {h}"
-        ))
-        .into());
-    }
+    let bright = match &brightness {
+        Brightness::Uniform(b) => vec![*b; size.pixels()],
+        Brightness::Plane(a) => {
+            let (bw, bh, v) = plane(a);
+            if (bw, bh) != (w, h) {
+                return Err(value(format!(
+                    "brightness is {bw} x {bh} but the luminance is {w} x {h}"
+                ))
+                .into());
+            }
+            v
+        }
+    };
     let keep = match &keep_probability {
         Some(k) => {
             let (kw, kh, kv) = plane(k);

@@ -74,6 +74,12 @@ def test_other_epoch_differs_but_is_reproducible(small_dataset):
     assert not np.array_equal(a["masked_image"], e0["masked_image"])
     assert len(a["events"]) != len(e0["events"]) or not np.array_equal(a["events"], e0["events"])
     assert e0["meta"]["hashes"] == {}
+    # metrics=False: the same arrays, PSNR / SSIM left out of the meta.
+    m0 = snowkey.Dataset(recipe, "train", cache=out, hashes=False, metrics=False, prepare=False)[0]
+    assert m0["meta"]["metrics"] == {"psnr": None, "ssim": None} and e0["meta"]["metrics"]["ssim"] is not None
+    for k in KEYS:
+        np.testing.assert_array_equal(m0[k], e0[k], err_msg=k)
+    assert {k: v for k, v in m0["meta"].items() if k != "metrics"} == {k: v for k, v in e0["meta"].items() if k != "metrics"}
 
 
 def test_demo_recipe_sample_count():
@@ -112,18 +118,47 @@ def test_threads_give_identical_samples(small_dataset):
         same(g, want[k % len(ds)])
 
 
-def test_evsnow_tensors(small_dataset):
+def evsnow_loader_reference(out, meta):
+    """EVSnow's loader (evsnow/dataset.py + event_utils.load_events_voxelgrid +
+    utils.load_img) re-implemented from its description on the files generate wrote: PNGs
+    read in B, G, R order as its double BGR -> RGB conversion leaves them, float32 / 255,
+    per-image mean / std (population) applied to input and target, voxel .npy with non-zero
+    cells normalised, bottom 50 rows zeroed, channels first."""
+    seq = out / meta["split"] / meta["sequence"]
+    n = meta["name"]
+    load = lambda p: np.asarray(Image.open(p).convert("RGB"))[:, :, ::-1].astype(np.float32) / 255.0  # noqa: E731
+    img = load(seq / "masked_images" / f"{n}.png")
+    gt = load(seq / "gt_images" / f"{n}.png")
+    mean, std = img.mean(), img.std()
+    img, gt = (img - mean) / std, (gt - mean) / std
+    vox = np.float32(np.load(seq / "voxel" / f"events_{n}.npy"))
+    idx = np.nonzero(vox)
+    if idx[0].size > 0 and vox[idx].std() > 0:
+        vox[idx] = (vox[idx] - vox[idx].mean()) / vox[idx].std()
+    vox[-50:, :, :] = 0
+    x = np.concatenate([img, vox], axis=-1).transpose(2, 0, 1)
+    return x, gt.transpose(2, 0, 1), mean, std
+
+
+def test_evsnow_tensors_follow_the_loader(small_dataset):
     recipe, out = small_dataset
-    s = snowkey.Dataset(recipe, "train", cache=out, hashes=False)[0]
-    x, y = snowkey.evsnow_tensors(s)
-    assert x.shape == (13, 480, 640) and y.shape == (3, 480, 640)
-    assert x.dtype == y.dtype == np.float32
-    assert abs(float(x[:3].mean())) < 1e-4 and abs(float(x[:3].std()) - 1) < 1e-4
-    assert not x[3:, -50:].any()
-    v = s["voxel"][:-50].transpose(2, 0, 1)
-    nz = x[3:, :-50][v != 0]
-    assert len(nz) and np.all((v != 0) == (x[3:, :-50] != 0) | (v != 0))
-    np.testing.assert_allclose(y, s["gt_image"].transpose(2, 0, 1) / 255.0, rtol=0, atol=1e-7)
+    ds = snowkey.Dataset(recipe, "train", cache=out, hashes=False, prepare=False)
+    for i in range(len(ds)):
+        s = ds[i]
+        x, y, mean, std = snowkey.evsnow_tensors(s, with_stats=True)
+        rx, ry, rmean, rstd = evsnow_loader_reference(out, s["meta"])
+        assert x.shape == (13, 480, 640) and y.shape == (3, 480, 640)
+        assert x.dtype == y.dtype == np.float32 and x.flags["C_CONTIGUOUS"]
+        assert mean == rmean and std == rstd
+        np.testing.assert_array_equal(x, rx)
+        np.testing.assert_array_equal(y, ry)
+        assert abs(float(x[:3].mean())) < 1e-4 and abs(float(x[:3].std()) - 1) < 1e-4
+        assert not x[3:, -50:].any() and x[3:].any()
+    rgb, _ = snowkey.evsnow_tensors(s, channels="rgb")
+    np.testing.assert_allclose(rgb[:3], x[2::-1], rtol=0, atol=1e-5)  # sums in another order
+    np.testing.assert_array_equal(rgb[3:], x[3:])
+    with pytest.raises(ValueError, match="channels"):
+        snowkey.evsnow_tensors(s, channels="bgr")
 
 
 def test_recipe_errors_carry_file_line_col(tmp_path):
@@ -147,9 +182,9 @@ def test_generate_with_progress_equals_the_cli(small_dataset, tmp_path):
     recipe, out = small_dataset
     events = []
     rep = snowkey.generate(recipe, tmp_path / "py", jobs=2, progress=events.append)
-    assert rep["generated"] == rep["planned"] == 4 and not rep["failures"]
+    assert rep["generated"] == rep["planned"] == 3 and not rep["failures"]
     kinds = [e["event"] for e in events]
-    assert kinds[0] in ("preparing", "started") and kinds.count("sample") == 4
+    assert kinds[0] in ("preparing", "started") and kinds.count("sample") == 3
     a = json.loads((out / "manifest.json").read_text())
     b = json.loads(rep["manifest"].read_text() if hasattr(rep["manifest"], "read_text") else open(rep["manifest"]).read())
     assert a["samples"] == b["samples"]

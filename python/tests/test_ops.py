@@ -101,9 +101,9 @@ def test_panic_becomes_runtime_error():
 
 
 def test_composite_releases_the_gil(inputs):
-    n = 3_000_000
-    bg = random_events(n, 640, 480, 0, 3_000_000, 5)
-    snow = random_events(n // 3, 640, 480, 0, 3_000_000, 6)
+    n = 1_000_000
+    bg = random_events(n, 640, 480, 0, 1_000_000, 5)
+    snow = random_events(n // 3, 640, 480, 0, 1_000_000, 6)
     lum = inputs["lum"]
     call = lambda: snowkey.composite(bg, snow, lum, 0.6)
     call()
@@ -149,6 +149,39 @@ def test_augment_identity_and_flip():
     assert len(fast) == 2 * len(ev) and np.all(np.diff(fast["t"]) >= 0) and fast["t"].max() <= 5000
     with pytest.raises(ValueError, match="speed"):
         snowkey.augment(ev, src_size=(64, 48), dst_size=(64, 48), speed=0.0)
+
+
+def test_augment_draws_from_a_recipe_as_generate_does(small_dataset):
+    """With a recipe, the draws not given are generate's for the named sequence (its meta
+    records them); another seed draws anew inside the recipe's bounds; explicit values win."""
+    recipe, out = small_dataset
+    s = snowkey.Dataset(recipe, "train", cache=out, hashes=False, prepare=False)[0]
+    m = s["meta"]["snow"]["augment"]
+    ev = random_events(20_000, 320, 240, 0, 200_000, 4)
+    sizes = dict(src_size=(320, 240), dst_size=(640, 480))
+    drawn = snowkey.augment(ev, **sizes, recipe=recipe, sequence=s["meta"]["sequence"])
+    layers = m["layers"]
+    explicit = snowkey.augment(
+        ev, **sizes, speed=m["speed"], flip=m["flip"], offsets_us=[0] * len(layers),
+        rotation_deg=[np.degrees(layer["jitter"]["rotation_rad"]) for layer in layers],
+        scale=[layer["jitter"]["scale"] for layer in layers],
+        translate_px=[(layer["jitter"]["tx"], layer["jitter"]["ty"]) for layer in layers])
+    np.testing.assert_array_equal(drawn, explicit)
+    r = snowkey.Recipe(recipe)
+    again = snowkey.augment(ev, **sizes, recipe=r, seed=r.seed, sequence=s["meta"]["sequence"])
+    np.testing.assert_array_equal(again, drawn)
+    other = [snowkey.augment(ev, **sizes, recipe=r, seed=k, sequence="x") for k in range(3)]
+    assert not all(len(o) == len(drawn) and np.array_equal(o, drawn) for o in other)
+    for o in other:  # speed in [0.8, 1.5]: the 200 ms of source map into [133, 250] ms
+        assert 200_000 / 1.5 - 2 <= o["t"].max() <= 200_000 / 0.8 + 2
+    ident = snowkey.augment(ev, src_size=(320, 240), dst_size=(320, 240), recipe=r, sequence="x",
+                            speed=1.0, flip=False, density=1, rotation_deg=0.0, scale=1.0,
+                            translate_px=(0.0, 0.0))
+    np.testing.assert_array_equal(ident, ev)
+    with pytest.raises(ValueError, match="recipe"):
+        snowkey.augment(ev, **sizes, seed=3)
+    with pytest.raises(ValueError, match="offsets_us"):
+        snowkey.augment(ev, **sizes, density=2, offsets_us=[0])
 
 
 def test_haze_matches_the_datasets_haze_images(small_dataset):

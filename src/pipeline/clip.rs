@@ -93,6 +93,18 @@ impl ClipEvents {
         })
     }
 
+    /// A simulated snowfall already written by [`ClipEvents::simulated`] with the same
+    /// `params` (a persistent clip cache): opened without simulating again.
+    pub fn simulated_file(params: &SnowParams, file: &Path, label: String) -> Self {
+        Self {
+            size: params.size,
+            start: params.start,
+            end: params.start + params.duration,
+            label,
+            data: ClipData::Dsec(file.to_path_buf()),
+        }
+    }
+
     /// Open a recording: `start_us` / `end_us` are relative to its first event (`None`:
     /// from the first event / to after the last); `size` overrides the file's sensor size.
     pub fn recording(

@@ -22,10 +22,13 @@ pub struct OnDemand<'a> {
 
 impl<'a> OnDemand<'a> {
     /// Plan `recipe` with `out` in the role of `generate --out` (it holds the synthetic
-    /// scene cache and the depth cache; nothing else is written there). `jobs`: ONNX
+    /// scene cache, the depth cache and, in `.snowkey/clips`, the simulated snow clips,
+    /// so that another process or a later run reuses them; nothing else is written there). `jobs`: ONNX
     /// depth sessions (one per concurrent caller).
     pub fn new(recipe: &'a Recipe, out: &Path, jobs: usize) -> Result<Self, PipelineError> {
-        let sources = Sources::new(recipe, out).with_workers(jobs);
+        let sources = Sources::new(recipe, out)
+            .with_workers(jobs)
+            .with_clip_cache(&out.join(".snowkey/clips"));
         let plan = super::build_plan(&sources)?;
         Ok(Self {
             sources,
@@ -98,12 +101,14 @@ impl<'a> OnDemand<'a> {
 
     /// Sample `index` of `split` at `epoch`. With `hashes`, the meta's `hashes` are those
     /// of the files `generate` would write (costs encoding them); else they are empty.
+    /// With `metrics`, the meta's PSNR and SSIM (as `generate` writes them); else `null`.
     pub fn compute(
         &self,
         split: &str,
         index: usize,
         epoch: u64,
         hashes: bool,
+        metrics: bool,
     ) -> Result<SampleArrays, PipelineError> {
         let samples = self.samples(split)?;
         let n = samples.len();
@@ -131,6 +136,6 @@ impl<'a> OnDemand<'a> {
             sample: &seq.samples[j],
             draw_seed,
         };
-        job.compute(&self.work, hashes)
+        job.compute(&self.work, hashes, metrics)
     }
 }

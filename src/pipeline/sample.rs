@@ -233,7 +233,7 @@ impl SampleJob<'_> {
         let mut st = SampleStage::new(work)?;
         self.stage(&r, &n, vox.as_deref(), &mut st)?;
         let hashes = st.hashes()?;
-        let meta = self.meta(&r, hashes.clone())?;
+        let meta = self.meta(&r, hashes.clone(), true)?;
         let bytes =
             serde_json::to_vec_pretty(&meta).map_err(|e| PipelineError::Stage(e.to_string()))?;
         let meta_rel = n.meta;
@@ -245,8 +245,14 @@ impl SampleJob<'_> {
 
     /// The sample in memory, exactly as [`SampleJob::run`] would write it. With
     /// `hashes`, every file is also written into a temporary folder under `work` (then
-    /// removed) so that the meta's `hashes` are those of the files `run` writes.
-    pub fn compute(&self, work: &Path, hashes: bool) -> Result<SampleArrays, PipelineError> {
+    /// removed) so that the meta's `hashes` are those of the files `run` writes. Without
+    /// `metrics` the meta's PSNR and SSIM are left out (`null`; they cost ~15 % of a sample).
+    pub fn compute(
+        &self,
+        work: &Path,
+        hashes: bool,
+        metrics: bool,
+    ) -> Result<SampleArrays, PipelineError> {
         let r = self.render()?;
         let n = SampleNames::new(self.recipe().layout, &self.sample.name);
         let vox = n.voxel.as_ref().map(|_| evsnow_voxel(&r.events, r.size()));
@@ -257,7 +263,7 @@ impl SampleJob<'_> {
         } else {
             BTreeMap::new()
         };
-        let meta = self.meta(&r, h)?;
+        let meta = self.meta(&r, h, metrics)?;
         Ok(SampleArrays {
             size: r.size(),
             snowy: images::interleave_u8(&r.snowy),
@@ -300,10 +306,12 @@ impl SampleJob<'_> {
         Ok(())
     }
 
+    /// The sample's meta; without `metrics`, PSNR and SSIM are not computed (`null`).
     fn meta(
         &self,
         r: &Rendered,
         hashes: BTreeMap<String, String>,
+        metrics: bool,
     ) -> Result<SampleMeta, PipelineError> {
         let recipe = self.recipe();
         let d = &self.seq.draw;
@@ -311,13 +319,24 @@ impl SampleJob<'_> {
         let c = &recipe.composite;
         let (a, b) = self.range();
         let bgdir = self.sources.background_dir(&self.seq.background);
-        let snowy = to_rgb_image(&r.snowy);
-        let gt = to_rgb_image(&r.gt);
-        let conv = crate::eval::Conventions::Evsnow;
-        let psnr = crate::eval::psnr::psnr(&snowy, &gt, conv)
-            .map_err(|e| PipelineError::Stage(e.to_string()))?;
-        let ssim = crate::eval::ssim::ssim(&snowy, &gt, conv)
-            .map_err(|e| PipelineError::Stage(e.to_string()))?;
+        let metrics = if metrics {
+            let snowy = to_rgb_image(&r.snowy);
+            let gt = to_rgb_image(&r.gt);
+            let conv = crate::eval::Conventions::Evsnow;
+            let psnr = crate::eval::psnr::psnr(&snowy, &gt, conv)
+                .map_err(|e| PipelineError::Stage(e.to_string()))?;
+            let ssim = crate::eval::ssim::ssim(&snowy, &gt, conv)
+                .map_err(|e| PipelineError::Stage(e.to_string()))?;
+            Metrics {
+                psnr,
+                ssim: Some(ssim),
+            }
+        } else {
+            Metrics {
+                psnr: None,
+                ssim: None,
+            }
+        };
         let j0 = d.jitter.first().copied().unwrap_or([0.0, 1.0, 0.0, 0.0]);
         Ok(SampleMeta {
             snowkey_version: crate::VERSION.to_string(),
@@ -393,10 +412,7 @@ impl SampleJob<'_> {
             },
             counts: r.counts,
             occluded_fraction: r.occluded_fraction,
-            metrics: Metrics {
-                psnr,
-                ssim: Some(ssim),
-            },
+            metrics,
             hashes,
         })
     }

@@ -36,6 +36,9 @@ pub struct Sources<'a> {
     scratch_root: PathBuf,
     /// The scratch folder, created with the first simulated clip, removed on drop.
     scratch: OnceLock<Result<tempfile::TempDir, String>>,
+    /// A persistent folder for simulated clips (the on-demand dataset): kept across runs
+    /// and processes instead of the scratch folder.
+    clip_cache: Option<PathBuf>,
 }
 
 /// The recipe's ONNX depth network behind the on-disk cache (`<out>/.snowkey/depth-cache`).
@@ -56,7 +59,17 @@ impl<'a> Sources<'a> {
             onnx: vec![OnceLock::new()],
             scratch_root: out.join(".snowkey/tmp"),
             scratch: OnceLock::new(),
+            clip_cache: None,
         }
+    }
+
+    /// Keep simulated clips in `dir` (named by the clip, the recipe hash and the snowkey
+    /// version), reused by later runs and other processes, instead of the scratch folder.
+    /// A clip file is written atomically (temporary file, then rename), so concurrent
+    /// writers of the same clip leave one complete file with the same content.
+    pub fn with_clip_cache(mut self, dir: &Path) -> Self {
+        self.clip_cache = Some(dir.to_path_buf());
+        self
     }
 
     /// Create the scratch folder of simulated clips under `dir` (the run's work folder,
@@ -320,9 +333,20 @@ impl<'a> Sources<'a> {
                 };
                 p.camera.contrast_on = cfg.contrast as f32;
                 p.camera.contrast_off = cfg.contrast as f32;
+                let label = format!("sim:{}", clip.name);
+                if let Some(dir) = &self.clip_cache {
+                    let key = format!("{}\n{}\n{}", crate::VERSION, self.recipe.hash, clip.name);
+                    let h = crate::dataset::sample::sha256_bytes(key.as_bytes());
+                    let file = dir.join(format!("{}-{}.h5", clip.name, &h[..16]));
+                    if file.is_file() {
+                        return Ok(ClipEvents::simulated_file(&p, &file, label));
+                    }
+                    std::fs::create_dir_all(dir).map_err(|e| PipelineError::io(dir, e))?;
+                    return ClipEvents::simulated(&p, &file, label);
+                }
                 let h = crate::dataset::sample::sha256_bytes(clip.name.as_bytes());
                 let file = self.scratch_dir()?.join(format!("{}.h5", &h[..16]));
-                ClipEvents::simulated(&p, &file, format!("sim:{}", clip.name))
+                ClipEvents::simulated(&p, &file, label)
             }
             (
                 ClipKind::Recording {
