@@ -57,6 +57,9 @@ def test_epoch0_equals_generate_byte_for_byte(small_dataset, split):
         assert s["meta"]["hashes"]  # generate's hashes, recomputed from the same bytes
         np.testing.assert_array_equal(snowkey.voxel_grid(s["events"], 480, 640), f["voxel"])
     assert ds[-1]["meta"]["name"] == names[-1][1]
+    # The snow clip was simulated once into the clip cache, which later datasets read.
+    clips = list((out / ".snowkey" / "clips").glob("snowsim_*.h5"))
+    assert any(c.name.startswith(f"snowsim_{split}_") for c in clips), clips
     with pytest.raises(IndexError):
         ds[len(ds)]
 
@@ -106,6 +109,9 @@ def test_pickle_and_workers_give_identical_samples(small_dataset, method):
         got = pool.map(_item, [(ds, i) for i in range(len(ds))] * 2)
     for k, g in enumerate(got):
         same(g, want[k % len(ds)])
+    # The parent's dataset still works after its workers have gone (a forked copy of its
+    # native state is never dropped in the child).
+    same(_item((ds, 1)), want[1])
 
 
 def test_threads_give_identical_samples(small_dataset):
