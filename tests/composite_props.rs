@@ -174,7 +174,7 @@ fn unsorted_batches_are_rejected() {
     c.push_snow(&a).unwrap();
     let e = c.push_snow(&b).unwrap_err().to_string();
     assert!(
-        e.contains("snow") && e.contains("index 2") || e.contains("event 2"),
+        e.starts_with("snow stream: event 2 goes back in time (15 µs after 20 µs)"),
         "{e}"
     );
     let out = Events::from_arrays(vec![9], vec![0], vec![0], vec![1]).unwrap();
@@ -218,4 +218,158 @@ fn snow_errors_name_the_global_index_at_piece_boundaries() {
             );
         }
     }
+}
+
+/// `k = J t / (J t + A (1 - t))` (spec §6), written out here, and its derivation
+/// `d ln(J t + A (1 - t)) / d ln J` by a central difference; `k = 1` where the denominator is 0.
+#[test]
+fn thinning_keep_probability_is_the_spec_formula() {
+    use snowkey::composite::rules::thinning_keep_probability as k;
+    let grid = [0.0, 1e-6, 0.03, 0.25, 0.5, 0.77, 0.999, 1.0];
+    for &j in &grid {
+        for &t in &grid {
+            for &a in &grid {
+                let den = j * t + a * (1.0 - t);
+                let want = if den == 0.0 { 1.0 } else { j * t / den };
+                let got = k(j, t, a);
+                assert!(
+                    (got - want).abs() <= 1e-15,
+                    "k({j}, {t}, {a}) = {got}, spec {want}"
+                );
+                assert!((0.0..=1.0).contains(&got));
+                if j > 1e-3 && den > 1e-3 {
+                    let h = 1e-6;
+                    let f = |lj: f64| (lj.exp() * t + a * (1.0 - t)).ln();
+                    let d = (f(j.ln() + h) - f(j.ln() - h)) / (2.0 * h);
+                    assert!(
+                        (got - d).abs() < 1e-6,
+                        "k({j}, {t}, {a}) = {got}, d ln I / d ln J = {d}"
+                    );
+                }
+            }
+        }
+    }
+    // Limits named by the spec: no haze keeps everything, full haze keeps nothing.
+    assert_eq!(k(0.4, 1.0, 0.9), 1.0);
+    assert_eq!(k(0.4, 0.0, 0.9), 0.0);
+    assert_eq!(k(0.0, 1.0, 0.0), 1.0);
+}
+
+/// One pixel per keep probability, `n` background events on each, no snow.
+fn thinning_run(key: &snowkey::composite::ThinningKey, ks: &[f64], n: usize) -> Composited {
+    let size = SensorSize::new(ks.len() as u16, 1);
+    let mut bg = Events::with_capacity(n * ks.len());
+    for i in 0..n {
+        for x in 0..ks.len() {
+            bg.push(x as u16, 0, i as i64, (i % 2) as u8);
+        }
+    }
+    let frame = Frame {
+        size,
+        luminance: vec![0.5; ks.len()],
+        brightness: vec![0.5; ks.len()],
+        keep_probability: Some(ks.to_vec()),
+    };
+    let p = CompositeParams {
+        thinning: Some(key.clone()),
+        ..CompositeParams::default()
+    };
+    composite(&bg, &Events::new(), &frame, &p).unwrap()
+}
+
+/// Per pixel, which of its `n` background events were kept (events are `(t = i, x)`).
+fn kept_sets(out: &Composited, pixels: usize, n: usize) -> Vec<Vec<bool>> {
+    let mut k = vec![vec![false; n]; pixels];
+    for i in 0..out.len() {
+        k[out.events.x[i] as usize][out.events.t[i] as usize] = true;
+    }
+    k
+}
+
+/// Haze thinning keeps a background event with probability `k` (spec §6): over many events
+/// the kept fraction per pixel lies within 5 binomial standard deviations of `k`, `k = 0`
+/// and `k = 1` are exact, the same key draws the same events, and another seed, sequence or
+/// sample draws independent ones (agreement `k^2 + (1 - k)^2`, within its own bound).
+#[test]
+fn thinning_keeps_a_binomial_fraction_and_the_key_selects_the_draws() {
+    use snowkey::composite::ThinningKey;
+    let ks = [0.0, 0.05, 0.3, 0.5, 0.8, 0.97, 1.0];
+    let n = 20_000;
+    let key = ThinningKey::new(42, "zurich_city_00_a", "000003");
+    let out = thinning_run(&key, &ks, n);
+    let sets = kept_sets(&out, ks.len(), n);
+    for (x, &k) in ks.iter().enumerate() {
+        let kept = sets[x].iter().filter(|&&b| b).count() as f64;
+        let sd = (n as f64 * k * (1.0 - k)).sqrt();
+        assert!(
+            (kept - n as f64 * k).abs() <= 5.0 * sd,
+            "k = {k}: kept {kept} of {n} (sd {sd:.1})"
+        );
+    }
+    assert_eq!(
+        out.counts.background_thinned,
+        (ks.len() * n) as u64 - out.len() as u64
+    );
+    assert_eq!(out.counts.background_kept, out.len() as u64);
+    assert_eq!(thinning_run(&key, &ks, n), out, "same key, same draws");
+    let others = [
+        ThinningKey::new(43, "zurich_city_00_a", "000003"),
+        ThinningKey::new(42, "zurich_city_00_b", "000003"),
+        ThinningKey::new(42, "zurich_city_00_a", "000004"),
+        // The length prefixes keep ("ab", "c") and ("a", "bc") apart.
+        ThinningKey::new(42, "zurich_city_00_a0", "00003"),
+    ];
+    for other in &others {
+        let o = kept_sets(&thinning_run(other, &ks, n), ks.len(), n);
+        for (x, &k) in ks.iter().enumerate().filter(|(_, &k)| k > 0.0 && k < 1.0) {
+            let same = sets[x].iter().zip(&o[x]).filter(|(a, b)| a == b).count() as f64;
+            let q = k * k + (1.0 - k) * (1.0 - k);
+            let sd = (n as f64 * q * (1.0 - q)).sqrt();
+            assert!(
+                (same - n as f64 * q).abs() <= 5.0 * sd,
+                "{other:?} at k = {k}: {same} of {n} decisions agree, independence gives {:.0}",
+                n as f64 * q
+            );
+        }
+    }
+}
+
+/// The uniforms themselves: in [0, 1), mean 1/2 and variance 1/12 within their bounds,
+/// uncorrelated between neighbouring indices, a pure function of (key, index).
+#[test]
+fn thinning_uniforms_are_uniform_and_indexed() {
+    use snowkey::composite::{thinning_uniform, ThinningKey};
+    let key = ThinningKey::new(7, "s", "000001");
+    let n = 100_000u64;
+    let u: Vec<f64> = (0..n).map(|i| thinning_uniform(&key, i)).collect();
+    assert!(u.iter().all(|v| (0.0..1.0).contains(v)));
+    let nf = n as f64;
+    let mean = u.iter().sum::<f64>() / nf;
+    let var = u.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / nf;
+    assert!(
+        (mean - 0.5).abs() < 5.0 * (1.0 / 12.0 / nf).sqrt(),
+        "mean {mean}"
+    );
+    assert!((var - 1.0 / 12.0).abs() < 0.002, "variance {var}");
+    let cov = u
+        .windows(2)
+        .map(|w| (w[0] - 0.5) * (w[1] - 0.5))
+        .sum::<f64>()
+        / nf;
+    assert!(
+        (cov * 12.0).abs() < 5.0 / nf.sqrt(),
+        "lag-1 correlation {}",
+        cov * 12.0
+    );
+    // Ten equal bins, each within 5 sd of n / 10.
+    let mut bins = [0u64; 10];
+    for v in &u {
+        bins[(v * 10.0) as usize] += 1;
+    }
+    let sd = (nf * 0.1 * 0.9).sqrt();
+    for b in bins {
+        assert!((b as f64 - nf / 10.0).abs() < 5.0 * sd, "{bins:?}");
+    }
+    assert_eq!(thinning_uniform(&key, 12_345), u[12_345]);
+    assert_ne!(thinning_uniform(&key, 0), thinning_uniform(&key, 1));
 }

@@ -1,4 +1,4 @@
-//! `snowkey frame` end to end: outputs equal the library formulas, the matte equals the
+//! `snowkey frame` end to end: outputs equal the spec's formulas, the matte equals the
 #![allow(clippy::needless_range_loop)]
 //! compositor's coverage, and bad input fails with the file named and nothing written.
 
@@ -9,8 +9,10 @@ use snowkey::composite::presence::{covered_us, PresenceParams};
 use snowkey::events::{Events, Micros, SensorSize};
 use snowkey::io::dsec::{DsecWriteOptions, DsecWriter};
 use snowkey::io::images::{self, Rgb};
-use snowkey::render::{self, Blend, SnowLight};
 use std::path::{Path, PathBuf};
+
+mod render_common;
+use render_common::{direct_gaussian, luminance, max_diff, u16_of};
 
 const W: usize = 64;
 const H: usize = 48;
@@ -59,7 +61,7 @@ fn grey16(p: &Path) -> Vec<u16> {
 }
 
 #[test]
-fn outputs_equal_the_library_formulas() {
+fn outputs_equal_the_spec_formulas() {
     let dir = tempfile::tempdir().unwrap();
     let (ip, dp, img, d) = random_inputs(dir.path());
     let (sp, snow) = snow_file(dir.path());
@@ -103,18 +105,28 @@ fn outputs_equal_the_library_formulas() {
         }
     }
     assert_eq!(images::read_exr_z(&out.join("depth.exr")).unwrap().data, d);
-    let hz = render::haze(&img, &d, 0.85, 1.3).unwrap();
-    let lum = hz.luminance();
-    let want: Vec<u16> = lum.data.iter().map(|&v| images::to_u16(v)).collect();
-    assert_eq!(grey16(&out.join("luminance.png")), want);
-    let light = SnowLight {
-        a_amb: 0.7,
-        a_loc: 0.6,
-        light_sigma_px: 3.0,
-    };
-    let b = render::brightness(&lum, 0.85, &light).unwrap();
-    let want: Vec<u16> = b.data.iter().map(|&v| images::to_u16(v)).collect();
-    assert_eq!(grey16(&out.join("brightness.png")), want);
+    // luminance.png and brightness.png from the spec alone (§1, §5, §7): the hazy image per
+    // channel, L = 0.299 R + 0.587 G + 0.114 B, b = min(1, a_amb A + a_loc G(L)) with G a
+    // direct Gaussian sum (sigma 3, radius 12, reflected borders), 16-bit.
+    let hz: Vec<[f64; 3]> = (0..W * H)
+        .map(|i| {
+            let t = (-1.3 * d[i] as f64).exp();
+            [0, 1, 2].map(|c| img.planes[c][i] * t + 0.85 * (1.0 - t))
+        })
+        .collect();
+    let lum: Vec<f64> = hz.iter().map(|p| luminance(p[0], p[1], p[2])).collect();
+    let want: Vec<u16> = lum.iter().map(|&v| u16_of(v)).collect();
+    let got = grey16(&out.join("luminance.png"));
+    assert!(max_diff(&got, &want) <= 1, "luminance.png");
+    let g = direct_gaussian(&lum, W, H, 3.0);
+    let b: Vec<f64> = g.iter().map(|&v| (0.7 * 0.85 + 0.6 * v).min(1.0)).collect();
+    let want: Vec<u16> = b.iter().map(|&v| u16_of(v)).collect();
+    let got = grey16(&out.join("brightness.png"));
+    assert!(max_diff(&got, &want) <= 1, "brightness.png");
+    // The local term matters here: a plain ambient brightness would fail.
+    assert!(got
+        .iter()
+        .any(|&v| v.abs_diff(u16_of(0.7 * 0.85 + 0.6 * 0.5)) > 1000));
     // matte.png: the compositor's coverage, encoded exactly.
     let cov = covered_us(
         &snow,
@@ -134,13 +146,18 @@ fn outputs_equal_the_library_formulas() {
         assert_eq!(*m, if *c > 0 { 65535 } else { 0 });
     }
     let snowy = images::read_rgb(&out.join("snowy.png")).unwrap();
+    let mut off_by_one = 0;
     for c in 0..3 {
         for i in 0..W * H {
             let k = 0.8 * cov[i] as f64 / 30000.0;
-            let want = (hz.planes[c][i] + k * b.data[i]).min(1.0);
-            assert_eq!(images::to_u8(snowy.planes[c][i]), images::to_u8(want));
+            let want = images::to_u8((hz[i][c] + k * b[i]).min(1.0));
+            let got = images::to_u8(snowy.planes[c][i]);
+            assert!(got.abs_diff(want) <= 1, "snowy.png pixel {i} channel {c}");
+            off_by_one += (got != want) as usize;
         }
     }
+    // Only rounding ties of the independent sum may differ.
+    assert!(off_by_one <= 3, "{off_by_one} snowy samples off by one");
     let meta: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("frame.json")).unwrap()).unwrap();
     assert_eq!(meta["haze"]["A"], 0.85);
@@ -151,7 +168,6 @@ fn outputs_equal_the_library_formulas() {
     assert_eq!(meta["matte"]["exposure"]["t1"], 40000);
     assert_eq!(meta["depth"]["kind"]["kind"], "depth");
     assert_eq!(meta["outputs"].as_array().unwrap().len(), 8);
-    let _ = Blend::Over;
 }
 
 /// Run and expect failure whose stderr names `needle`; nothing may be written to `out`.

@@ -5,6 +5,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use snowkey::render::{self, Blend, Grey, Rgb, SnowLight};
 
+mod render_common;
+use render_common::direct_gaussian;
+
 fn random_rgb(rng: &mut ChaCha8Rng, w: usize, h: usize) -> Rgb {
     let mut p = || (0..w * h).map(|_| rng.random::<f64>()).collect::<Vec<_>>();
     let planes = [p(), p(), p()];
@@ -60,7 +63,8 @@ fn snowy_equals_formula_per_pixel() {
 
 #[test]
 fn brightness_uses_a_normalised_reflected_gaussian() {
-    // A single bright pixel in the middle: the local term is the kernel itself.
+    // A single bright pixel in the middle: the local term is the normalised kernel itself,
+    // exp(-(dx^2 + dy^2) / 2 sigma^2) / Z over the square of radius ceil(4 sigma) = 60.
     let (w, h) = (141, 141);
     let mut l = Grey::filled(w, h, 0.0);
     l.data[70 * w + 70] = 1.0;
@@ -70,13 +74,57 @@ fn brightness_uses_a_normalised_reflected_gaussian() {
         light_sigma_px: 15.0,
     };
     let b = render::brightness(&l, 0.5, &light).unwrap();
-    let k = render::gaussian_kernel(15.0);
-    assert_eq!(k.len(), 2 * 60 + 1);
-    for (dy, dx) in [(0usize, 0usize), (10, 0), (0, 30), (20, 45)] {
+    let g = |dx: i64, dy: i64| (-((dx * dx + dy * dy) as f64) / (2.0 * 15.0 * 15.0)).exp();
+    let z: f64 = (-60..=60)
+        .flat_map(|dy| (-60..=60).map(move |dx| (dx, dy)))
+        .map(|(dx, dy)| g(dx, dy))
+        .sum();
+    for (dy, dx) in [(0usize, 0usize), (10, 0), (0, 30), (20, 45), (60, 60)] {
         let got = b.data[(70 + dy) * w + 70 + dx];
-        let want = k[60 + dy] * k[60 + dx];
+        let want = g(dx as i64, dy as i64) / z;
         assert!((got - want).abs() < 1e-15, "({dx}, {dy}): {got} vs {want}");
     }
+    // Nothing beyond the radius: a truncation at round(4 sigma) or 3 sigma would differ.
+    assert_eq!(b.data[70 * w + 70 + 61], 0.0);
+    assert_eq!(b.data[70 * w + 9], 0.0);
+    assert!(b.data[70 * w + 10] > 0.0);
     let sum: f64 = b.data.iter().sum();
     assert!((sum - 1.0).abs() < 1e-12);
+}
+
+/// Brightness on random images smaller than the kernel (borders reflected more than once)
+/// and larger ones, against the direct sum of the spec: `min(1, a_amb A + a_loc G(L))`.
+#[test]
+fn brightness_equals_the_direct_gaussian_sum_with_reflected_borders() {
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    for (w, h, sigma) in [
+        (5, 3, 2.0),
+        (9, 14, 1.3),
+        (23, 17, 0.7),
+        (30, 20, 4.2),
+        (12, 12, 0.0),
+    ] {
+        let data: Vec<f64> = (0..w * h).map(|_| rng.random::<f64>()).collect();
+        let l = Grey {
+            width: w,
+            height: h,
+            data: data.clone(),
+        };
+        let light = SnowLight {
+            a_amb: 0.9,
+            a_loc: 0.6,
+            light_sigma_px: sigma,
+        };
+        let a = 0.3;
+        let b = render::brightness(&l, a, &light).unwrap();
+        let g = direct_gaussian(&data, w, h, sigma);
+        for i in 0..w * h {
+            let want = (0.9 * a + 0.6 * g[i]).min(1.0);
+            assert!(
+                (b.data[i] - want).abs() < 1e-12,
+                "{w} x {h}, sigma {sigma}, pixel {i}: {} vs {want}",
+                b.data[i]
+            );
+        }
+    }
 }

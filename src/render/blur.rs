@@ -90,23 +90,33 @@ pub fn gaussian_blur(img: &Grey, sigma: f64) -> Grey {
 mod tests {
     use super::*;
 
-    /// Direct 2-D evaluation of the same definition, for comparison.
+    /// Direct 2-D Gaussian sum written from the definition alone (not from
+    /// `gaussian_kernel` or `reflect`): weights `exp(-(dx^2 + dy^2) / (2 sigma^2))` over the
+    /// square of radius `ceil(4 sigma)`, normalised by their sum, indices mirrored about the
+    /// edges (`d c b a | a b c d | d c b a`) until they fall inside.
     fn naive(img: &Grey, sigma: f64) -> Vec<f64> {
-        let k = gaussian_kernel(sigma);
-        let r = (k.len() / 2) as i64;
+        let r = (4.0 * sigma).ceil() as i64;
+        let mirror = |mut i: i64, n: i64| {
+            while i < 0 || i >= n {
+                i = if i < 0 { -1 - i } else { 2 * n - 1 - i };
+            }
+            i as usize
+        };
         let (w, h) = (img.width, img.height);
         let mut out = vec![0.0; w * h];
         for y in 0..h {
             for x in 0..w {
-                let mut acc = 0.0;
+                let (mut acc, mut norm) = (0.0, 0.0);
                 for dy in -r..=r {
                     for dx in -r..=r {
-                        let yy = reflect(y as i64 + dy, h);
-                        let xx = reflect(x as i64 + dx, w);
-                        acc += k[(dy + r) as usize] * k[(dx + r) as usize] * img.data[yy * w + xx];
+                        let g = (-((dx * dx + dy * dy) as f64) / (2.0 * sigma * sigma)).exp();
+                        let yy = mirror(y as i64 + dy, h as i64);
+                        let xx = mirror(x as i64 + dx, w as i64);
+                        acc += g * img.data[yy * w + xx];
+                        norm += g;
                     }
                 }
-                out[y * w + x] = acc;
+                out[y * w + x] = acc / norm;
             }
         }
         out
@@ -120,11 +130,14 @@ mod tests {
             height: 5,
             data,
         };
-        // Radius 8 is larger than the image: reflection wraps more than once.
-        let fast = gaussian_blur(&img, 2.0);
-        let slow = naive(&img, 2.0);
-        for (a, b) in fast.data.iter().zip(&slow) {
-            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+        // Radius 8 is larger than the image: reflection wraps more than once. Sigma 1.3
+        // has radius ceil(5.2) = 6, not round(5.2) = 5.
+        for sigma in [2.0, 1.3, 0.4] {
+            let fast = gaussian_blur(&img, sigma);
+            let slow = naive(&img, sigma);
+            for (a, b) in fast.data.iter().zip(&slow) {
+                assert!((a - b).abs() < 1e-12, "sigma {sigma}: {a} vs {b}");
+            }
         }
         let flat = gaussian_blur(&Grey::filled(9, 4, 0.3), 15.0);
         assert!(flat.data.iter().all(|v| (v - 0.3).abs() < 1e-12));

@@ -84,11 +84,6 @@ pub fn reference(
         }
         if let Some(s) = &stream {
             let k = frame.keep_probability.as_ref().unwrap()[px];
-            if snowkey::composite::thinning_uniform(p.thinning.as_ref().unwrap(), i as u64)
-                != s.uniform(i as u64)
-            {
-                panic!("thinning_uniform and ThinningStream disagree");
-            }
             let keep = s.uniform(i as u64) < k;
             if !keep {
                 c.background_dropped += 1;
