@@ -5,8 +5,8 @@ use proptest::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use snowkey::augment::{
-    apply, apply_layer, base_placement, flip_x, place, placement, time_map, time_scale_f,
-    AugmentBounds, LayerAugment, LayerMerge, Similarity, SnowAugment,
+    apply, apply_layer, base_placement, place, placement, time_map, time_scale_f, AugmentBounds,
+    LayerAugment, LayerMerge, Similarity, SnowAugment,
 };
 use snowkey::{Events, SensorSize};
 
@@ -73,10 +73,75 @@ proptest! {
         prop_assert!(time_map(t + d, o, s, seq) >= a);
     }
 
+    /// `s > 1` is faster snow (§3): the same events in a clip `s` times shorter, so the
+    /// clip's duration is `D / s` up to the rounding of its two ends, each gap between
+    /// events shrinks (or grows for `s < 1`) by the same factor, and no event is lost.
     #[test]
-    fn flip_twice_is_identity(x in 0u16..1280) {
-        prop_assert_eq!(flip_x(flip_x(x, 1280), 1280), x);
-        prop_assert_eq!(flip_x(0, 1280), 1279);
+    fn speed_divides_the_clip_duration(
+        ev in source_stream().prop_filter("a clip", |e| e.len() >= 2), s in 0.25..4.0f64,
+        t_seq in -1_000_000i64..1_000_000,
+    ) {
+        let one = |speed| SnowAugment { speed, ..SnowAugment::identity() };
+        let out = apply(&ev, SRC, SRC, &one(s), t_seq);
+        prop_assert_eq!(out.len(), ev.len());
+        let d = (ev.t[ev.len() - 1] - ev.t[0]) as f64;
+        let got = (out.t[out.len() - 1] - out.t[0]) as f64;
+        prop_assert!((got - d / s).abs() <= 1.0, "duration {} at speed {}: {}", d, s, got);
+        if s > 1.0 && d * (1.0 - 1.0 / s) > 1.0 {
+            prop_assert!(got < d, "faster snow must shorten the clip");
+        }
+        // Starts at T_seq + round(t_first / s) and keeps every event's place and polarity.
+        prop_assert_eq!(out.t[0], t_seq + (ev.t[0] as f64 / s + 0.5).floor() as i64);
+        let mut src: Vec<_> = (0..ev.len()).map(|i| (ev.x[i], ev.y[i], ev.p[i])).collect();
+        let mut dst: Vec<_> = (0..out.len()).map(|i| (out.x[i], out.y[i], out.p[i])).collect();
+        src.sort();
+        dst.sort();
+        prop_assert_eq!(src, dst);
+    }
+
+    /// A flip mirrors a streak (§3): a flake crossing the sensor with velocity (vx, vy) in
+    /// px/ms crosses the flipped clip with (-vx, vy), measured by a least-squares fit of x
+    /// and y against t, and each event lands on the mirrored column of the same row.
+    #[test]
+    fn flip_mirrors_the_streak_direction(
+        vx in -2.0..2.0f64, vy in -1.0..1.0f64, x0 in 400.0..880.0f64, y0 in 200.0..520.0f64,
+        n in 50usize..200,
+    ) {
+        let mut ev = Events::new();
+        for i in 0..n {
+            let t = (i as i64) * 997;
+            let ms = t as f64 / 1000.0;
+            ev.push((x0 + vx * ms).round() as u16, (y0 + vy * ms).round() as u16, t, (i % 2) as u8);
+        }
+        let flipped = SnowAugment { flip: true, ..SnowAugment::identity() };
+        let out = apply(&ev, SRC, SRC, &flipped, 0);
+        prop_assert_eq!(out.len(), n);
+        let slope = |v: &[u16], t: &[i64]| {
+            let m = t.len() as f64;
+            let (mt, mv) = (
+                t.iter().map(|&a| a as f64 / 1000.0).sum::<f64>() / m,
+                v.iter().map(|&a| a as f64).sum::<f64>() / m,
+            );
+            let cov: f64 = t.iter().zip(v).map(|(&a, &b)| (a as f64 / 1000.0 - mt) * (b as f64 - mv)).sum();
+            let var: f64 = t.iter().map(|&a| (a as f64 / 1000.0 - mt).powi(2)).sum();
+            cov / var
+        };
+        // Rounding the source to whole pixels moves a fitted slope by at most
+        // 0.5 sum|t - mean| / sum (t - mean)^2.
+        let m = n as f64;
+        let mt = ev.t.iter().map(|&a| a as f64 / 1000.0).sum::<f64>() / m;
+        let tol = 0.5 * ev.t.iter().map(|&a| (a as f64 / 1000.0 - mt).abs()).sum::<f64>()
+            / ev.t.iter().map(|&a| (a as f64 / 1000.0 - mt).powi(2)).sum::<f64>();
+        let (sx, sy) = (slope(&out.x, &out.t), slope(&out.y, &out.t));
+        prop_assert!((sx + vx).abs() <= tol, "x velocity {} after flipping {}", sx, vx);
+        prop_assert!((sy - vy).abs() <= tol, "y velocity {} (was {})", sy, vy);
+        if vx.abs() > 2.0 * tol {
+            prop_assert!(sx.signum() == -vx.signum(), "the streak must turn round");
+        }
+        for i in 0..n {
+            prop_assert_eq!(out.x[i], SRC.width - 1 - ev.x[i]);
+            prop_assert_eq!((out.y[i], out.t[i]), (ev.y[i], ev.t[i]));
+        }
     }
 
     #[test]

@@ -94,6 +94,7 @@ fn file_sinks_round_trip_through_open_events() {
         ..Default::default()
     };
     let ev = synthetic_stream(30_000, 4, &opts);
+    let mut written = 0;
     for (name, fmt) in [
         ("a.raw", Format::Evt3),
         ("b.raw", Format::Evt2),
@@ -116,9 +117,10 @@ fn file_sinks_round_trip_through_open_events() {
         if matches!(fmt, Format::Evt3 | Format::Evt2 | Format::Dat) {
             assert_eq!(s, Some(size), "{name}");
         }
-        // Only the output remains: no temporary files.
+        // Only the outputs so far remain: no temporary file beside them.
+        written += 1;
         let n = std::fs::read_dir(dir.path()).unwrap().count();
-        assert!(n >= 1);
+        assert_eq!(n, written, "{name}: a temporary file was left behind");
     }
     let names: Vec<String> = std::fs::read_dir(dir.path())
         .unwrap()

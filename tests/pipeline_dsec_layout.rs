@@ -10,7 +10,6 @@ use assert_cmd::Command;
 use snowkey::dataset::dsec;
 use snowkey::io::dsec::DsecEventFile;
 use snowkey::io::evsnow_h5::EvsnowH5Reader;
-use snowkey::Micros;
 use std::path::Path;
 
 /// The fixture recipe in the DSEC-like layout.
@@ -129,7 +128,11 @@ fn check_ms_to_idx(dir: &Path) -> usize {
     (end_ms - rel.last().unwrap() / 1000) as usize
 }
 
-/// Sequence events = concatenation of each part's `[c0, c1)` (the overlap rule), labels too.
+/// Sequence events = the union of the sample windows in time order, the earlier window
+/// winning (docs/dataset.md), written from that statement: with samples sorted by (window
+/// start, end, name), an event of sample k at time t is in the sequence iff t lies in its
+/// own window `[W0_k, W1_k)` and in no earlier sample's window. Labels follow. Returns the
+/// number of samples that lose events to an earlier window.
 fn check_sequence_events(dir: &Path) -> usize {
     let mut metas = Vec::new();
     for e in std::fs::read_dir(dir.join("meta")).unwrap() {
@@ -137,33 +140,39 @@ fn check_sequence_events(dir: &Path) -> usize {
             serde_json::from_slice(&std::fs::read(e.unwrap().path()).unwrap()).unwrap();
         metas.push(m);
     }
-    metas.sort_by_key(|m| m["window"]["t0"].as_i64().unwrap());
-    let windows: Vec<(Micros, Micros)> = metas
-        .iter()
-        .map(|m| {
-            let w = &m["window"];
-            (
-                Micros(w["t0"].as_i64().unwrap()),
-                Micros(w["t1"].as_i64().unwrap()),
-            )
-        })
-        .collect();
+    let win = |m: &serde_json::Value| {
+        let w = &m["window"];
+        (w["t0"].as_i64().unwrap(), w["t1"].as_i64().unwrap())
+    };
+    metas.sort_by_key(|m| (win(m), m["name"].as_str().unwrap().to_string()));
     let f = DsecEventFile::open(dir.join(dsec::EVENTS)).unwrap();
-    assert_eq!(f.t_offset(), windows[0].0 .0);
+    assert_eq!(f.t_offset(), win(&metas[0]).0);
     let all = f.read_range(0, f.len()).unwrap();
     let labels = f.read_labels(0, f.len()).unwrap().expect("events/label");
     let (mut t, mut l) = (Vec::new(), Vec::new());
     let mut overlaps = 0;
-    for (m, c) in metas.iter().zip(dsec::contributions(&windows)) {
+    for (k, m) in metas.iter().enumerate() {
+        let (w0, w1) = win(m);
         let name = m["name"].as_str().unwrap();
         let (ev, lab) = EvsnowH5Reader::open(dir.join(dsec::part(name)))
             .unwrap()
             .read_all()
             .unwrap();
-        let r = ev.window_range(c.0, c.1);
-        overlaps += (r.start > 0) as usize;
-        t.extend_from_slice(&ev.t[r.clone()]);
-        l.extend_from_slice(&lab.unwrap()[r]);
+        let lab = lab.unwrap();
+        let mut lost = false;
+        for i in 0..ev.len() {
+            let ti = ev.t[i];
+            if ti < w0 || ti >= w1 {
+                continue;
+            }
+            if metas[..k].iter().map(win).any(|(a, b)| a <= ti && ti < b) {
+                lost = true;
+                continue;
+            }
+            t.push(ti);
+            l.push(lab[i]);
+        }
+        overlaps += lost as usize;
     }
     assert_eq!(
         all.t,

@@ -135,17 +135,20 @@ fn rectify_map_moves_raw_events_into_the_frame() {
 fn same_seed_gives_byte_identical_folders_for_any_thread_count() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = small(true, 5);
-    let a = dir.path().join("a");
-    let b = dir.path().join("b");
-    generate(&cfg, &a);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .unwrap();
-    pool.install(|| generate(&cfg, &b));
-    let (ha, hb) = (hashes(&a), hashes(&b));
+    // Explicit pools: the default pool has one thread on a 1-CPU runner.
+    let run = |threads: usize| {
+        let out = dir.path().join(format!("t{threads}"));
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| generate(&cfg, &out));
+        hashes(&out)
+    };
+    let ha = run(1);
     assert_eq!(ha.len(), 9, "{:?}", ha.keys());
-    assert_eq!(ha, hb);
+    assert_eq!(run(2), ha, "2 threads");
+    assert_eq!(run(3), ha, "3 threads");
     // another seed gives another street
     let c = dir.path().join("c");
     generate(&small(true, 6), &c);

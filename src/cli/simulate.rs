@@ -480,6 +480,45 @@ mod tests {
         assert_eq!(a.params().unwrap(), SnowParams::default());
     }
 
+    /// The defaults docs/cli.md lists under "Main options" of `simulate snow` are the CLI's:
+    /// passing every documented `--flag value` gives the same parameters as passing none.
+    #[test]
+    fn cli_defaults_are_the_documented_defaults() {
+        let doc = include_str!("../../docs/cli.md");
+        let start = doc
+            .find("Main options (all with defaults")
+            .expect("docs/cli.md: simulate snow's Main options");
+        let end = start + doc[start..].find("A summary").expect("end of the list");
+        let mut argv = vec!["x", "snow", "--out", "a.raw"];
+        let mut flags = Vec::new();
+        // The backticked spans of the paragraph hold `--flag value` pairs.
+        for span in doc[start..end].split('`').skip(1).step_by(2) {
+            let words: Vec<&str> = span.split_whitespace().collect();
+            if !words.first().is_some_and(|w| w.starts_with("--")) {
+                continue;
+            }
+            for pair in words.chunks(2) {
+                assert!(pair.len() == 2 && pair[0].starts_with("--"), "{span}");
+                argv.extend_from_slice(pair);
+                flags.push(pair[0]);
+            }
+        }
+        assert!(flags.len() >= 25, "documented flags: {flags:?}");
+        let documented = Wrap::try_parse_from(&argv)
+            .unwrap_or_else(|e| panic!("docs/cli.md's defaults do not parse: {e}"));
+        let bare = Wrap::try_parse_from(["x", "snow", "--out", "a.raw"]).unwrap();
+        let (SimCommand::Snow(d), SimCommand::Snow(b)) = (documented.cmd, bare.cmd) else {
+            panic!("not snow")
+        };
+        // Every field, the flags outside SnowParams (--chunk-ms, ...) included.
+        assert_eq!(
+            format!("{d:#?}"),
+            format!("{b:#?}"),
+            "a default in docs/cli.md differs from the CLI's"
+        );
+        assert_eq!(d.params().unwrap(), b.params().unwrap());
+    }
+
     #[test]
     fn ranges_and_formats_parse() {
         assert_eq!(parse_range("1:2.5"), Ok((1.0, 2.5)));
