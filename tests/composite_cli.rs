@@ -229,11 +229,19 @@ fn t_offset_is_first_output_event_when_earlier() {
     assert_eq!(f.t_offset(), first);
 }
 
+/// docs/cli.md: an error starts with the file it concerns.
+fn starts_with_file(err: &str, path: &std::path::Path) -> bool {
+    err.starts_with(&format!("error: {}: ", path.display()))
+}
+
 fn fails(c: &Case, args: &[&str], needle: &str) {
     let out = c.cmd().args(args).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "should fail: {args:?}");
     assert!(err.contains(needle), "stderr `{err}` lacks `{needle}`");
+    if needle.ends_with(".png") || needle.ends_with(".h5") {
+        assert!(starts_with_file(&err, &c.p(needle)), "{err}");
+    }
     assert!(!c.p("out.h5").exists(), "output left behind for {args:?}");
     let leftovers: Vec<_> = std::fs::read_dir(c.dir.path())
         .unwrap()
@@ -289,7 +297,10 @@ fn wrong_sizes_fail_and_write_nothing() {
     let out = cmd.output().unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("wide.h5") && err.contains("outside"), "{err}");
+    assert!(
+        starts_with_file(&err, &c.p("wide.h5")) && err.contains("outside"),
+        "{err}"
+    );
     assert!(!c.p("out.h5").exists());
     // A snow file declaring another sensor size (EVT 3.0 RAW, 64 x 48).
     let raw = c.p("snow.raw");
@@ -301,7 +312,10 @@ fn wrong_sizes_fail_and_write_nothing() {
     let out = cmd.output().unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("snow.raw") && err.contains("64 x 48"), "{err}");
+    assert!(
+        starts_with_file(&err, &c.p("snow.raw")) && err.contains("64 x 48"),
+        "{err}"
+    );
     assert!(!c.p("out.h5").exists());
 }
 
@@ -318,6 +332,9 @@ fn unsorted_input_fails_and_writes_nothing() {
     let out = cmd.output().unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("snow.csv") && err.contains("sort"), "{err}");
+    assert!(
+        starts_with_file(&err, &c.p("snow.csv")) && err.contains("sort"),
+        "{err}"
+    );
     assert!(!c.p("out.h5").exists());
 }

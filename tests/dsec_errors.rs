@@ -20,9 +20,10 @@ fn inspect_fails(path: &Path) -> String {
     assert_eq!(out.status.code(), Some(1), "stderr: {err}");
     assert!(out.stdout.is_empty(), "no partial output on stdout");
     assert!(!err.contains("panicked"), "{err}");
+    // docs/dsec-io.md: every error starts with the file.
     assert!(
-        err.contains(&path.display().to_string()),
-        "error names the file: {err}"
+        err.starts_with(&format!("error: {}", path.display())),
+        "error starts with the file: {err}"
     );
     err
 }
@@ -496,15 +497,26 @@ fn compact_dataset_smaller_than_its_shape_is_refused() {
 /// divides by it inside `H5Dopen` (SIGFPE, before snowkey can look at the layout); HDF5 2.2,
 /// which the default build links, refuses it. The process must exit with an error naming
 /// the file and the dataset, not a signal.
-#[cfg(feature = "static")]
+///
+/// In both builds: the default one gives HDF5 2.2's error; the `--no-default-features` one
+/// (libhdf5 1.10) still takes the signal inside `H5Dopen`, and the binary's SIGFPE guard
+/// turns it into an error starting with the file, exit 1 (`inspect_fails` checks both).
 #[test]
 fn zero_chunk_dimension_is_refused_not_a_crash() {
     let p = fuzzed("hdf5_chunk_dim_zero.h5");
     let e = inspect_fails(&p);
-    assert!(
-        e.contains("`events/t`") && e.contains("bad dimensions for chunked storage"),
-        "{e}"
-    );
+    if cfg!(feature = "static") {
+        assert!(
+            e.contains("`events/t`") && e.contains("bad dimensions for chunked storage"),
+            "{e}"
+        );
+    } else {
+        assert!(
+            e.contains("`events/t`") && e.contains("bad dimensions for chunked storage")
+                || e.contains("crashed (SIGFPE) reading a corrupt file"),
+            "{e}"
+        );
+    }
 }
 
 /// The direct chunk reads (conversion and checks in the per-chunk tasks) report the same
@@ -633,5 +645,51 @@ fn root_group_addresses_that_point_at_garbage_are_refused() {
     assert!(
         e.contains("superblock") && e.contains("root group's B-tree address 136"),
         "{e}"
+    );
+}
+
+/// The binary's SIGFPE guard (finding 11's crash in libhdf5 1.10, exercised here in any
+/// build): a SIGFPE while `inspect` waits on its input (a FIFO nobody writes) gives an
+/// error that starts with that file and exit status 1, not death by the signal.
+#[cfg(unix)]
+#[test]
+fn sigfpe_inside_a_c_library_is_an_error_naming_the_file() {
+    use std::os::unix::process::ExitStatusExt;
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("events.h5");
+    let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: a valid NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    let child = std::process::Command::new(assert_cmd::cargo::cargo_bin("snowkey"))
+        .arg("inspect")
+        .arg(&fifo)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    // Wait until the handler is installed (SIGFPE = 8: bit 7 of SigCgt).
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
+    loop {
+        let st = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+        let cgt = st
+            .lines()
+            .find_map(|l| l.strip_prefix("SigCgt:"))
+            .and_then(|v| u64::from_str_radix(v.trim(), 16).ok())
+            .unwrap_or(0);
+        if cgt & (1 << 7) != 0 {
+            break;
+        }
+        assert!(std::time::Instant::now() < deadline, "no SIGFPE handler");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    // SAFETY: signals our own child.
+    assert_eq!(unsafe { libc::kill(pid as i32, libc::SIGFPE) }, 0);
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.signal(), None, "killed by a signal: {err}");
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.starts_with(&format!("error: {}: ", fifo.display())) && err.contains("SIGFPE"),
+        "{err}"
     );
 }

@@ -45,12 +45,25 @@ fn fixture_rectify_map_and_rectification() {
     for i in 0..r.len() {
         assert!(r.x[i] < 640 && r.y[i] < 480);
     }
-    // Rounding rule by hand for the first kept event of the raw stream.
-    let [u, v] = m.map[m.size.index(ev.x[0], ev.y[0])];
-    let (ru, rv) = ((u + 0.5).floor(), (v + 0.5).floor());
-    if (0.0..640.0).contains(&ru) && (0.0..480.0).contains(&rv) {
-        assert_eq!((r.x[0], r.y[0]), (ru as u16, rv as u16));
+    // The rounding rule by hand for every raw event: kept iff its rounded map position
+    // lies on the sensor, in stream order, time and polarity unchanged.
+    let mut want = Events::new();
+    for i in 0..ev.len() {
+        let [u, v] = m.map[ev.y[i] as usize * 640 + ev.x[i] as usize];
+        let (ru, rv) = ((u as f64 + 0.5).floor(), (v as f64 + 0.5).floor());
+        if (0.0..640.0).contains(&ru) && (0.0..480.0).contains(&rv) {
+            want.push(ru as u16, rv as u16, ev.t[i], ev.p[i]);
+        }
     }
+    assert_eq!(r, want);
+    // The fixture's map is not the identity: the check moves events.
+    assert!(
+        (0..r.len())
+            .filter(|&i| (r.x[i], r.y[i]) != (ev.x[i], ev.y[i]))
+            .count()
+            > 0
+    );
+    assert!(dropped > 0 && want.len() > 40_000, "{dropped} dropped");
 }
 
 #[test]

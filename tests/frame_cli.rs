@@ -182,6 +182,17 @@ fn fails(args: &[&std::ffi::OsStr], out: &Path, needle: &str) -> String {
     let err = String::from_utf8_lossy(&o.stderr).to_string();
     assert!(!o.status.success(), "succeeded: {args:?}");
     assert!(err.contains(needle), "stderr lacks `{needle}`: {err}");
+    // docs/cli.md: errors start with the file they concern.
+    if [".exr", ".png", ".h5", ".yaml"]
+        .iter()
+        .any(|x| needle.ends_with(x))
+    {
+        let head = err.strip_prefix("error: ").unwrap_or("").split(": ").next();
+        assert!(
+            head.is_some_and(|h| h.ends_with(needle)),
+            "stderr does not start with the file `{needle}`: {err}"
+        );
+    }
     let leftovers = std::fs::read_dir(out).map(|r| r.count()).unwrap_or(0);
     assert_eq!(leftovers, 0, "partial output in {}", out.display());
     err

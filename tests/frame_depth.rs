@@ -102,13 +102,32 @@ fn dsec_disparity_becomes_dense_metric_depth_in_the_event_view() {
     // Every finite value is a positive depth from Z = f b / d of a measured disparity.
     let (_, _, disp) = snowkey::io::dsec::read_disparity_png(&png).unwrap();
     let dmax = disp.iter().cloned().fold(0.0f32, f32::max) as f64;
-    let zmin = 1164.62 / 1.666944491 / dmax;
-    assert!(m
-        .data
+    let dmin = disp
         .iter()
-        .all(|&z| z.is_infinite() || z as f64 >= zmin * 0.999));
+        .cloned()
+        .filter(|&v| v > 0.0)
+        .fold(f32::INFINITY, f32::min) as f64;
+    // Between the depths of the largest and the smallest measured disparity.
+    let (zmin, zmax) = (1164.62 / 1.666944491 / dmax, 1164.62 / 1.666944491 / dmin);
+    for (i, &z) in m.data.iter().enumerate() {
+        assert!(
+            z.is_infinite() || (z as f64 >= zmin * 0.999 && z as f64 <= zmax * 1.001),
+            "pixel {i}: {z} m outside [{zmin}, {zmax}]"
+        );
+    }
+    // Most of the event view is measured or filled, not sky.
+    let finite = m.data.iter().filter(|z| z.is_finite()).count();
+    assert!(finite > m.data.len() / 2, "{finite} finite depths");
+    // d = min(1, Z / z_far), sky 1 (spec §7).
     let d = m.normalised().unwrap();
-    assert!(d.iter().all(|v| (0.0..=1.0).contains(v)));
+    for (z, v) in m.data.iter().zip(&d) {
+        let want = if z.is_finite() && *z > 0.0 {
+            (*z as f64 / 100.0).min(1.0)
+        } else {
+            1.0
+        };
+        assert!((*v as f64 - want).abs() < 1e-6, "{z} m -> {v}, spec {want}");
+    }
     // Without the event-camera Q, an event-sized map is an error naming the key.
     let dir = tempfile::tempdir().unwrap();
     let small = dir.path().join("ev.png");

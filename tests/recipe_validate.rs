@@ -281,3 +281,24 @@ fn unsafe_names_are_rejected() {
         .to_string();
     assert!(err.contains("not a plain name"), "{err}");
 }
+
+/// Regression: `error: R: cannot read the recipe: No such file ... (os error 2): No such
+/// file ... (os error 2)`: the CLI printed a library error's source after a message that
+/// already holds it.
+#[test]
+fn missing_recipe_error_says_the_cause_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let gone = dir.path().join("gone.toml");
+    let out = snowkey().arg("validate").arg(&gone).output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.starts_with(&format!(
+            "error: {}: cannot read the recipe: ",
+            gone.display()
+        )),
+        "{err}"
+    );
+    assert_eq!(err.matches("os error 2").count(), 1, "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+}

@@ -33,16 +33,42 @@ fn evsnow_stats_match_what_was_written() {
         assert_eq!(s.window_us, Some(10_000));
         let rate = (f.background_events + f.snow_events) as f64 / 0.01;
         assert!((s.event_rate_hz.unwrap() - rate).abs() < 1e-6);
-        assert!(s.psnr.unwrap() > 5.0 && s.ssim.unwrap() < 1.0);
+        // PSNR by the EVSnow rule (docs/eval.md), from the PNGs on disk:
+        // 20 log10(max(GT) / sqrt(MSE)), MSE over all channels.
+        let dir = dir.path().join(&f.split).join(&f.sequence);
+        let png = |sub: &str| {
+            image::open(dir.join(sub).join(format!("{}.png", f.name)))
+                .unwrap()
+                .into_rgb8()
+                .into_raw()
+        };
+        let (snowy, gt) = (png("masked_images"), png("gt_images"));
+        let mse = snowy
+            .iter()
+            .zip(&gt)
+            .map(|(&a, &b)| (a as f64 - b as f64).powi(2))
+            .sum::<f64>()
+            / gt.len() as f64;
+        let peak = *gt.iter().max().unwrap() as f64;
+        let want = 20.0 * (peak / mse.sqrt()).log10();
+        assert!(
+            (s.psnr.unwrap() - want).abs() < 1e-9,
+            "{} vs {want}",
+            s.psnr.unwrap()
+        );
+        let ssim = s.ssim.unwrap();
+        assert!(ssim > 0.0 && ssim < 1.0, "ssim {ssim}");
         assert!(s.haze_a.is_some() && s.snow_speed.is_some() && s.lighting.is_some());
     }
     // Histogram: one count per sample with a mask, in the bin the integer rule gives.
     let hist_total: u64 = st.overall.occluded_histogram.iter().sum();
     assert_eq!(hist_total, 6);
+    let mut want = vec![0u64; st.overall.occluded_histogram.len()];
+    assert_eq!(want.len(), 50);
     for f in &fx {
-        let b = ((f.occluded * 50 / n) as usize).min(49);
-        assert!(st.overall.occluded_histogram[b] > 0);
+        want[((f.occluded * 50 / n) as usize).min(49)] += 1;
     }
+    assert_eq!(st.overall.occluded_histogram, want);
     assert_eq!(st.overall.lighting.values().sum::<u64>(), 6);
     assert_eq!(st.overall.lighting.get("night"), Some(&2));
     let dropped: f64 = fx.iter().enumerate().map(|(k, _)| 10.0 + k as f64).sum();

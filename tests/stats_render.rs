@@ -92,7 +92,23 @@ fn xyt_views_and_sheet_render() {
         .assert()
         .success();
     let img = image::open(&out).unwrap().into_rgb8();
-    assert_eq!(img.width(), 4 * stats_fixture::W);
+    let (w, h) = (stats_fixture::W, stats_fixture::H);
+    assert_eq!(img.width(), 4 * w);
+    // snowy | events | ground truth | mask, the panels being the sample's own images (below
+    // a caption band).
+    assert!(img.height() >= h);
+    let top = img.height() - h;
+    let seq = ds.path().join("train/seq_a");
+    let panel = |k: u32| image::imageops::crop_imm(&img, k * w, top, w, h).to_image();
+    let rgb = |sub: &str| {
+        image::open(seq.join(sub).join("000000.png"))
+            .unwrap()
+            .into_rgb8()
+    };
+    assert!(panel(0) == rgb("images/left/snowy"), "snowy panel");
+    assert!(panel(2) == rgb("images/left/gt"), "ground-truth panel");
+    assert!(panel(3) == rgb("images/left/mask"), "mask panel");
+    assert!(panel(1) != panel(0) && panel(1) != panel(2), "events panel");
     let e = snowkey()
         .args(["render", "sheet"])
         .arg(ds.path())

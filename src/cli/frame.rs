@@ -143,8 +143,17 @@ fn load_image(a: &FrameArgs) -> Result<(Rgb, serde_json::Value)> {
     if img.dims() == (w0, h0) {
         return Ok((img, json!({"path": cpath, "warped": false})));
     }
-    images::expect_dims(&a.image, img.dims(), (r1.0 as usize, r1.1 as usize))
-        .context("with --calib the image must be camRect1 (frame) or camRect0 (event) sized")?;
+    let (w1, h1) = (r1.0 as usize, r1.1 as usize);
+    if img.dims() != (w1, h1) {
+        // The message starts with the file, as every error does (docs/cli.md).
+        bail!(
+            "{}: image is {} x {}; with --calib it must be camRect1 (frame, {w1} x {h1}) or \
+             camRect0 (event, {w0} x {h0}) sized",
+            a.image.display(),
+            img.dims().0,
+            img.dims().1
+        );
+    }
     let h = calib::event_view_homography(&cam)?;
     let (warped, outside) = calib::warp_bilinear(&img, &h, (w0, h0));
     let hm: Vec<f64> = h.transpose().iter().copied().collect();
@@ -174,8 +183,17 @@ fn preset(a: &FrameArgs) -> Result<Preset> {
 fn load_depth(a: &FrameArgs, img: &Rgb) -> Result<(DepthMap, serde_json::Value)> {
     if let Some(p) = &a.depth {
         let m = images::read_exr_z(p)?;
-        images::expect_dims(p, (m.width, m.height), img.dims())
-            .context("the depth map must be the size of the image")?;
+        if (m.width, m.height) != img.dims() {
+            bail!(
+                "{}: depth map is {} x {} but the image is {} x {} (the depth map must be the \
+                 size of the image)",
+                p.display(),
+                m.width,
+                m.height,
+                img.dims().0,
+                img.dims().1
+            );
+        }
         let kind = match a.depth_kind {
             DepthKindArg::Depth => DepthKind::Depth,
             DepthKindArg::Inverse => DepthKind::Inverse,

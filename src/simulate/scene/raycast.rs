@@ -369,12 +369,12 @@ mod tests {
     fn looking_down_hits_the_road_at_the_right_distance() {
         let s = street();
         let o = V3::new(1.6, 1.4, 0.0);
+        // x = 1.6 stays inside the edge lines (3.2 m), clear of the parked cars
+        // (PARK_X 4.3 m minus at most 0.15 + 0.95 m): the road at z = 10 m, t = 1.
         let h = cast(&s, o, V3::new(0.0, -1.4, 10.0));
-        assert!(matches!(h.surf, Surf::Road | Surf::CarBody { .. }));
-        if h.surf == Surf::Road {
-            assert!((h.t - 1.0).abs() < 1e-5);
-            assert!(h.p.y.abs() < 1e-4);
-        }
+        assert_eq!(h.surf, Surf::Road);
+        assert!((h.t - 1.0).abs() < 1e-5);
+        assert!(h.p.y.abs() < 1e-4 && (h.p.z - 10.0).abs() < 1e-4);
     }
 
     #[test]
@@ -387,12 +387,26 @@ mod tests {
     #[test]
     fn looking_sideways_hits_a_building_wall() {
         let s = street();
-        let h = cast(&s, V3::new(1.6, 1.4, 0.0), V3::new(1.0, 0.3, 0.0));
-        match h.surf {
-            Surf::Wall { side, .. } => assert_eq!(side, 1),
-            Surf::LampPole | Surf::LampHead { .. } | Surf::CarCabin { .. } => {}
-            other => panic!("expected a right-hand wall, got {other:?}"),
-        }
+        // At a left lamp's z the nearest right-hand lamps are 24 m away; the ray rises
+        // above the cars (1.45 m) before their line and below the lamp heads.
+        let z = s.lamp_z0 + 2.0 * LAMP_SPACING;
+        let h = cast(&s, V3::new(1.6, 1.4, z), V3::new(1.0, 0.3, 0.0));
+        let idx = s.buildings[1]
+            .iter()
+            .position(|b| b.z0 <= z && z < b.z1)
+            .unwrap();
+        let b = &s.buildings[1][idx];
+        let t = b.facade_x - 1.6;
+        assert!(1.4 + 0.3 * t < b.height);
+        assert_eq!(
+            h.surf,
+            Surf::Wall {
+                side: 1,
+                idx: idx as u32,
+                facade: true
+            }
+        );
+        assert!((h.t - t).abs() < 1e-4, "{h:?}, facade at t = {t}");
     }
 
     #[test]
