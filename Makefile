@@ -19,7 +19,7 @@ DEMO_OUT ?= demo-out
 SNOWKEY_FIXTURES ?= $(firstword $(foreach d,$(CURDIR)/../shared/fixtures $(CURDIR)/../../shared/fixtures /work/shared/fixtures,$(if $(wildcard $(d)/README.md),$(abspath $(d)))))
 export SNOWKEY_FIXTURES
 
-.PHONY: setup apt venv build demo test test-rust test-python test-python-pkg python lint bench bench-smoke fuzz clean models
+.PHONY: setup apt venv build demo test test-slow test-rust test-python test-python-pkg python lint bench bench-smoke fuzz clean models
 
 setup: apt venv
 
@@ -68,6 +68,12 @@ test-python: build models
 	ORT_DYLIB_PATH="$(ORT_LIB)" SNOWKEY_BIN=$(abspath target/release/snowkey) $(PY) -m pytest -q py/tests
 
 test: lint test-rust test-python test-python-pkg
+
+# Slow cases kept out of `make test` (#[ignore]): SIGKILL at random moments of generate,
+# then --resume, in both layouts (minutes). Not the plot regenerators of simulate_plot.rs.
+SLOW_TESTS := pipeline_generate pipeline_dsec_layout
+test-slow: setup
+	ORT_DYLIB_PATH="$(ORT_LIB)" cargo test --release $(addprefix --test ,$(SLOW_TESTS)) -- --ignored
 
 # The Python package (docs/python.md): an abi3 wheel built by maturin from python/ (the
 # release profile, reusing the library `cargo build --release` compiled), installed into .venv.

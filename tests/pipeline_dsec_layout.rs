@@ -265,3 +265,26 @@ fn an_incomplete_sequence_has_no_sequence_files() {
     assert!(out.contains("1 generated, 5 already complete"), "{out}");
     assert!(seq.join(dsec::EVENTS).is_file());
 }
+
+/// SIGKILL at seeded random moments of the whole run (staging, samples, manifest, splits,
+/// stats, the sequence step), repeated, then `--resume`: always the uninterrupted dataset.
+/// Slow (about 8 full runs): `make test-slow`.
+#[test]
+#[ignore = "slow: make test-slow"]
+fn sigkill_at_random_moments_then_resume_equals_an_uninterrupted_run() {
+    let d = setup(&recipe());
+    let t = std::time::Instant::now();
+    ok(d.path(), &["--out", "full/ds", "--jobs", "2"]);
+    let full_time = t.elapsed();
+    let phases = kill_and_resume_rounds(
+        d.path(),
+        &d.path().join("full/ds"),
+        full_time,
+        &["--jobs", "2"],
+        4,
+        3,
+        16,
+    );
+    eprintln!("full run {full_time:?}; kills:\n{}", phases.join("\n"));
+    assert!(phases.len() >= 4, "{phases:?}");
+}

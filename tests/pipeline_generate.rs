@@ -131,14 +131,35 @@ fn an_output_folder_of_another_recipe_is_refused_before_any_work() {
     std::fs::write(d.path().join("misc/notes.txt"), "mine").unwrap();
     let err = fails(d.path(), &["--out", "misc"], &[]);
     assert!(err.contains("holds no snowkey dataset"), "{err}");
-    // --force replaces the old dataset.
+    // --force replaces the old dataset's files (split folders, manifest, splits, stats,
+    // recipe, .snowkey) and nothing else: files of the user's beside them survive.
+    let o = d.path().join("o");
+    std::fs::write(o.join("notes.txt"), "mine").unwrap();
+    std::fs::create_dir(o.join("mine")).unwrap();
+    std::fs::write(o.join("mine/data.bin"), [1u8, 2, 3]).unwrap();
+    std::fs::write(o.join("train/stale.txt"), "old split folder").unwrap();
     ok(
         d.path(),
         &["--out", "o", "--force", "--no-stats", "--jobs", "2"],
     );
     let m: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(d.path().join("o/manifest.json")).unwrap()).unwrap();
+        serde_json::from_slice(&std::fs::read(o.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(m["samples"].as_array().unwrap().len(), 6);
+    assert_eq!(
+        std::fs::read_to_string(o.join("notes.txt")).unwrap(),
+        "mine"
+    );
+    assert_eq!(std::fs::read(o.join("mine/data.bin")).unwrap(), [1, 2, 3]);
+    assert!(
+        !o.join("train/stale.txt").exists(),
+        "the old split folder was kept"
+    );
+    // The old recipe's samples are gone: every meta is the new recipe's.
+    let hash = m["recipe_hash"].as_str().unwrap().to_string();
+    for (k, v) in tree(&o).iter().filter(|(k, _)| k.contains("/meta/")) {
+        let meta: serde_json::Value = serde_json::from_slice(v).unwrap();
+        assert_eq!(meta["recipe_hash"].as_str(), Some(hash.as_str()), "{k}");
+    }
 }
 
 #[test]
@@ -161,4 +182,135 @@ fn too_few_frames_fails_at_plan_time() {
     let err = fails(d.path(), &["--out", "x"], &[]);
     assert!(err.contains("has 5 frames"), "{err}");
     assert!(!d.path().join("x").exists(), "no output on a plan error");
+}
+
+/// SIGKILL at seeded random moments of an EVSnow-layout run with stats, repeated, then
+/// `--resume`: always the uninterrupted dataset. Slow: `make test-slow`.
+#[test]
+#[ignore = "slow: make test-slow"]
+fn sigkill_at_random_moments_then_resume_equals_an_uninterrupted_run() {
+    let d = setup(RECIPE);
+    let t = std::time::Instant::now();
+    ok(d.path(), &["--out", "full/ds", "--jobs", "1"]);
+    let full_time = t.elapsed();
+    let phases = kill_and_resume_rounds(
+        d.path(),
+        &d.path().join("full/ds"),
+        full_time,
+        &["--jobs", "1"],
+        4,
+        3,
+        15,
+    );
+    eprintln!("full run {full_time:?}; kills:\n{}", phases.join("\n"));
+    assert!(phases.len() >= 4, "{phases:?}");
+}
+
+/// Usage errors stop before any work: `--fail-fast` with `--keep-going`, a shard outside
+/// `0 <= I < N`, a shard that is not a number; nothing is created.
+#[test]
+fn conflicting_flags_and_bad_shards_fail_before_any_work() {
+    let d = setup(RECIPE);
+    let e = fails(
+        d.path(),
+        &["--out", "o", "--fail-fast", "--keep-going"],
+        &[],
+    );
+    assert!(
+        e.contains("--fail-fast") && e.contains("--keep-going"),
+        "{e}"
+    );
+    for (shard, want) in [
+        ("2/2", "need 0 <= I < N"),
+        ("0/0", "need 0 <= I < N"),
+        ("5/3", "need 0 <= I < N"),
+        ("x/2", "`x` is not a shard index"),
+        ("1/y", "`y` is not a shard count"),
+    ] {
+        let e = fails(d.path(), &["--out", "o", "--shard", shard], &[]);
+        assert!(e.contains("--shard") && e.contains(want), "{shard}: {e}");
+    }
+    // A negative index reads as another flag: refused by the argument parser.
+    let e = fails(d.path(), &["--out", "o", "--shard", "-1/2"], &[]);
+    assert!(e.contains("'-1'"), "{e}");
+    assert!(
+        !d.path().join("o").exists(),
+        "a usage error created the output"
+    );
+}
+
+/// `--fail-fast` stops starting samples after the first failure: with one job and the
+/// plan's first sample failing, none of the five others is generated (without it all five
+/// are, `a_failing_sample_is_isolated_and_reported`).
+#[test]
+fn fail_fast_starts_no_sample_after_the_first_failure() {
+    let d = setup(RECIPE);
+    let env = [("SNOWKEY_FAIL_SAMPLE", "zurich_synth_00_b_s000/000001")];
+    let e = fails(
+        d.path(),
+        &["--out", "f", "--jobs", "1", "--fail-fast", "--no-stats"],
+        &env,
+    );
+    assert!(e.contains("zurich_synth_00_b_s000/000001"), "{e}");
+    let done = if d.path().join("f").exists() {
+        samples_in(&d.path().join("f"))
+    } else {
+        0
+    };
+    assert_eq!(done, 0, "samples generated after the first failure");
+}
+
+/// `--merge-manifests` refuses missing shards, shard manifests of mixed counts or of
+/// different recipes, and shards of another recipe than the one given; each refusal names
+/// the folder or file and writes no manifest.json, splits/ or stats/.
+#[test]
+fn merge_manifests_refuses_missing_mixed_and_foreign_shards() {
+    let d = setup(RECIPE);
+    ok(d.path(), &["--out", "m", "--shard", "0/2", "--no-stats"]);
+    let m = d.path().join("m");
+    let s0 = m.join("manifest.shard-0-of-2.json");
+    let shard0: serde_json::Value = serde_json::from_slice(&std::fs::read(&s0).unwrap()).unwrap();
+    let write = |name: &str, f: &dyn Fn(&mut serde_json::Value)| {
+        let mut v = shard0.clone();
+        f(&mut v);
+        std::fs::write(m.join(name), serde_json::to_vec(&v).unwrap()).unwrap();
+    };
+    let refused = |want: &str| {
+        let e = fails(d.path(), &["--out", "m", "--merge-manifests"], &[]);
+        assert!(e.contains(want), "expected `{want}`: {e}");
+        for f in ["manifest.json", "splits", "stats"] {
+            assert!(!m.join(f).exists(), "{f} written by a refused merge");
+        }
+        e
+    };
+    let e = refused("shards 1 of 2 are missing");
+    // Named as given (`--out m`).
+    assert!(e.starts_with("error: m: "), "{e}");
+    // Shard 1 of another recipe.
+    write("manifest.shard-1-of-2.json", &|v| {
+        v["shard"]["index"] = 1.into();
+        v["recipe_hash"] = "0".repeat(64).into();
+    });
+    refused("shard manifests of different recipes");
+    std::fs::remove_file(m.join("manifest.shard-1-of-2.json")).unwrap();
+    // A manifest of a 3-way split among those of a 2-way split.
+    write("manifest.shard-0-of-3.json", &|v| {
+        v["shard"]["count"] = 3.into();
+    });
+    let e = refused("differs from the other manifests'");
+    assert!(e.contains("manifest.shard-"), "{e}");
+    std::fs::remove_file(m.join("manifest.shard-0-of-3.json")).unwrap();
+    // Complete shards, but of another recipe than r.toml.
+    write("manifest.shard-1-of-2.json", &|v| {
+        v["shard"]["index"] = 1.into();
+        v["samples"] = serde_json::json!([]);
+        v["sequences"] = serde_json::json!([]);
+        v["inputs"] = serde_json::json!([]);
+    });
+    std::fs::write(
+        d.path().join("r.toml"),
+        RECIPE.replace("seed = 3", "seed = 4"),
+    )
+    .unwrap();
+    refused("shard manifests are of another recipe");
 }

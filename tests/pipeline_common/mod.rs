@@ -217,3 +217,101 @@ pub fn metas(root: &Path) -> BTreeMap<String, serde_json::Value> {
         .map(|(k, v)| (k, serde_json::from_slice(&v).unwrap()))
         .collect()
 }
+
+/// How a run started by [`run_until_killed`] ended.
+#[derive(Debug)]
+pub enum Ended {
+    /// It exited by itself before the deadline (success or not).
+    Exited(std::process::ExitStatus),
+    /// SIGKILLed at the deadline; the last stderr line it had printed (its phase:
+    /// `writing manifest`, `writing sequence files`, ...), if any.
+    Killed(Option<String>),
+}
+
+/// Start `snowkey generate r.toml ARGS` in `dir` and SIGKILL it after `after` unless it
+/// exits first. Shared by the kill tests (staging, samples, manifest, splits, stats, the
+/// DSEC sequence step; scene preparation in the cluster tests).
+pub fn run_until_killed(dir: &Path, args: &[&str], after: std::time::Duration) -> Ended {
+    use std::io::BufRead;
+    use std::sync::{Arc, Mutex};
+    let mut child = std::process::Command::new(assert_cmd::cargo::cargo_bin("snowkey"))
+        .current_dir(dir)
+        .args(["generate", "r.toml"])
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let last = Arc::new(Mutex::new(None::<String>));
+    let reader = {
+        let last = last.clone();
+        let err = child.stderr.take().unwrap();
+        std::thread::spawn(move || {
+            for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+                *last.lock().unwrap() = Some(line);
+            }
+        })
+    };
+    let deadline = std::time::Instant::now() + after;
+    loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            reader.join().unwrap();
+            return Ended::Exited(st);
+        }
+        if std::time::Instant::now() >= deadline {
+            let phase = last.lock().unwrap().clone();
+            child.kill().unwrap(); // SIGKILL on Unix
+            child.wait().unwrap();
+            reader.join().unwrap();
+            return Ended::Killed(phase);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+}
+
+/// Kill `generate` at seeded random moments of its run, `rounds` times from an empty
+/// folder and up to `kills_per_round` times per round (each later attempt with
+/// `--resume`), then `--resume` to the end: each result must equal `full`, the output of an
+/// uninterrupted run that took `full_time`. `base` holds the other arguments. Returns the
+/// phases the kills hit (the last stderr line before each kill).
+pub fn kill_and_resume_rounds(
+    dir: &Path,
+    full: &Path,
+    full_time: std::time::Duration,
+    base: &[&str],
+    rounds: usize,
+    kills_per_round: usize,
+    seed: u64,
+) -> Vec<String> {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut phases = Vec::new();
+    for round in 0..rounds {
+        // Same depth as `full` (`x/ds`): stats/ name the folder as given.
+        let out = format!("killed{round}/ds");
+        for attempt in 0..kills_per_round {
+            let mut args = vec!["--out", out.as_str()];
+            if attempt > 0 {
+                args.push("--resume");
+            }
+            args.extend_from_slice(base);
+            let after = full_time.mul_f64(rng.random_range(0.02..1.05));
+            match run_until_killed(dir, &args, after) {
+                Ended::Exited(st) => {
+                    assert!(st.success(), "round {round}: generate {args:?} failed");
+                    break;
+                }
+                Ended::Killed(phase) => phases.push(format!(
+                    "round {round} kill {attempt} at {:.0} ms: {}",
+                    after.as_secs_f64() * 1e3,
+                    phase.unwrap_or_else(|| "(nothing printed yet)".into())
+                )),
+            }
+        }
+        let mut args = vec!["--out", out.as_str(), "--resume"];
+        args.extend_from_slice(base);
+        ok(dir, &args);
+        assert_same(full, &dir.join(&out));
+    }
+    phases
+}
