@@ -311,3 +311,62 @@ fn roi_and_time_shift() {
     assert!(got == exp);
     assert!(err.contains("outside the ROI dropped"), "{err}");
 }
+
+/// `--csv-columns`, `--csv-header` and `--time-unit` (docs/formats.md): a headerless
+/// `x;y;p;t` file in seconds, a header of unknown names overridden by the flags, integer
+/// times read as seconds; the output CSV is `t,x,y,p` in integer µs (rounded).
+#[test]
+fn convert_csv_columns_header_and_time_unit() {
+    let d = tempfile::tempdir().unwrap();
+    let want = "t,x,y,p\n1500,3,4,1\n2000001,5,6,0\n2000002,7,0,1\n";
+    let check = |name: &str, text: &str, flags: &[&str]| {
+        let inp = d.path().join(name);
+        std::fs::write(&inp, text).unwrap();
+        let out = d.path().join(format!("{name}.out.csv"));
+        let mut args = vec![s(&inp), s(&out)];
+        args.extend_from_slice(flags);
+        let (ok, err) = convert(&args);
+        assert!(ok, "{name}: {err}");
+        assert_eq!(std::fs::read_to_string(&out).unwrap(), want, "{name}");
+    };
+    let body = "3;4;1;0.0015\n5;6;0;2.0000014\n7;0;1;2.0000016\n";
+    check(
+        "cols.csv",
+        body,
+        &["--csv-columns", "x,y,p,t", "--time-unit", "s"],
+    );
+    // Decimal times are seconds under `auto` too.
+    check("auto.csv", body, &["--csv-columns", "x,y,p,t"]);
+    // A header whose names mean nothing is skipped with `yes` and the flags give the order.
+    check(
+        "hdr.csv",
+        &format!("a;b;c;d\n{body}"),
+        &["--csv-columns", "x,y,p,t", "--csv-header", "yes"],
+    );
+    // Integer times in µs, the default; the same file with `--time-unit s` is 10^6 times later.
+    check(
+        "us.csv",
+        "1500,3,4,1\n2000001,5,6,0\n2000002,7,0,1\n",
+        &["--csv-header", "no", "--time-unit", "us"],
+    );
+    let inp = d.path().join("s.csv");
+    std::fs::write(&inp, "1,3,4,1\n2,5,6,0\n").unwrap();
+    let out = d.path().join("s.out.csv");
+    let (ok, err) = convert(&[s(&inp), s(&out), "--time-unit", "s"]);
+    assert!(ok, "{err}");
+    assert_eq!(
+        std::fs::read_to_string(&out).unwrap(),
+        "t,x,y,p\n1000000,3,4,1\n2000000,5,6,0\n"
+    );
+    // Without the flags the headerless x;y;p;t file is read as t,x,y,p: polarity 0.0015 is
+    // an error naming the line, and nothing is written.
+    let inp = d.path().join("cols.csv");
+    let out = d.path().join("plain.csv");
+    let (ok, err) = convert(&[s(&inp), s(&out)]);
+    assert!(!ok && err.contains("line 1"), "{err}");
+    assert!(
+        err.starts_with(&format!("error: {}", inp.display())),
+        "{err}"
+    );
+    assert!(!out.exists());
+}

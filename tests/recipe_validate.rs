@@ -302,3 +302,46 @@ fn missing_recipe_error_says_the_cause_once() {
     assert_eq!(err.matches("os error 2").count(), 1, "{err}");
     assert_eq!(err.lines().count(), 1, "{err}");
 }
+
+/// `validate` opens every input and writes nothing: the folder it runs in (recipe, inputs,
+/// no `<name>-out`) is the same before and after, file for file and byte for byte.
+#[test]
+fn validate_writes_nothing() {
+    let tree = fake_dsec_tree();
+    fn walk(root: &std::path::Path) -> Vec<(PathBuf, Vec<u8>)> {
+        let mut out = Vec::new();
+        let mut stack = vec![root.to_path_buf()];
+        while let Some(d) = stack.pop() {
+            for e in std::fs::read_dir(&d).unwrap() {
+                let e = e.unwrap();
+                let (p, ty) = (e.path(), e.file_type().unwrap());
+                if ty.is_dir() {
+                    stack.push(p.clone());
+                }
+                let bytes = if ty.is_file() {
+                    std::fs::read(&p).unwrap()
+                } else {
+                    Vec::new()
+                };
+                out.push((p, bytes));
+            }
+        }
+        out.sort();
+        out
+    }
+    let before = walk(tree.path());
+    snowkey()
+        .current_dir(tree.path())
+        .arg("validate")
+        .arg("dsec-snow.toml")
+        .assert()
+        .success();
+    let after = walk(tree.path());
+    let names = |v: &[(PathBuf, Vec<u8>)]| v.iter().map(|(p, _)| p.clone()).collect::<Vec<_>>();
+    assert_eq!(
+        names(&after),
+        names(&before),
+        "validate created or removed files"
+    );
+    assert!(after == before, "validate changed a file");
+}
