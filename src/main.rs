@@ -24,13 +24,20 @@ fn main() -> std::process::ExitCode {
     }
 }
 
-/// The error and its causes joined by ": ", like `{e:#}`, but a cause whose text the message
-/// already holds (library errors print their source) is not repeated.
+/// The error and its causes joined by ": ", like `{e:#}`, without repeating: a cause whose
+/// text the message already holds (library errors print their source) is skipped, and a
+/// cause that restates the message so far (a `FILE` context over `FILE: line 3: ...`)
+/// replaces it.
 fn message(e: &anyhow::Error) -> String {
     let mut msg = e.to_string();
     for cause in e.chain().skip(1) {
         let c = cause.to_string();
-        if !msg.contains(&c) {
+        if msg.contains(&c) {
+            continue;
+        }
+        if c.starts_with(&msg) {
+            msg = c;
+        } else {
             msg.push_str(": ");
             msg.push_str(&c);
         }

@@ -338,3 +338,103 @@ fn unsorted_input_fails_and_writes_nothing() {
     );
     assert!(!c.p("out.h5").exists());
 }
+
+/// `--keep-probability` must match the luminance's size (an error starting with the file,
+/// nothing written), and `--seed` selects the thinning draws: another seed keeps another
+/// set of background events, the same seed the same bytes.
+#[test]
+fn keep_probability_size_is_checked_and_seed_selects_the_draws() {
+    let c = Case::new(10);
+    images::write_grey16_raw(&c.p("k16.png"), 16, 24, &vec![30000; 16 * 24]).unwrap();
+    let k16 = c.p("k16.png");
+    fails(
+        &c,
+        &[
+            "--brightness-value",
+            "0.5",
+            "--keep-probability",
+            k16.to_str().unwrap(),
+            "--seed",
+            "1",
+        ],
+        "k16.png",
+    );
+    images::write_grey16_raw(&c.p("k.png"), 32, 24, &vec![32768; 32 * 24]).unwrap();
+    let k = c.p("k.png");
+    let run = |seed: &str| {
+        let o = c
+            .cmd()
+            .args(["--brightness-value", "0.5", "--keep-probability"])
+            .arg(&k)
+            .args(["--seed", seed])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let f = DsecEventFile::open(c.p("out.h5")).unwrap();
+        f.read_range(0, f.len()).unwrap()
+    };
+    let (a, b, a2) = (run("1"), run("2"), run("1"));
+    assert_eq!(a, a2, "same seed, same output");
+    assert_ne!(a, b, "another seed must draw other events");
+    // k = 1/2: each seed keeps about half of the background that survives the overlap rule.
+    let kept_without = {
+        let o = c
+            .cmd()
+            .args(["--brightness-value", "0.5"])
+            .output()
+            .unwrap();
+        assert!(o.status.success());
+        let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        j["background_kept"].as_u64().unwrap() as f64
+    };
+    let snow_kept = {
+        let f = DsecEventFile::open(c.p("out.h5")).unwrap();
+        f.len() as f64 - kept_without
+    };
+    for ev in [&a, &b] {
+        let bg = ev.len() as f64 - snow_kept;
+        let sd = (kept_without * 0.25).sqrt();
+        assert!(
+            (bg - kept_without / 2.0).abs() < 5.0 * sd,
+            "{bg} of {kept_without} kept at k = 1/2"
+        );
+    }
+}
+
+/// An input error found after the output has started streaming (a time going back deep in
+/// the background, read in small batches) fails with the file and the event named, and
+/// leaves no output or temporary file behind. Regression: the message named the file twice
+/// (`error: late.csv: late.csv: line 2502: ...`).
+#[test]
+fn an_error_after_streaming_started_leaves_no_output_and_names_the_file_once() {
+    let c = Case::new(11);
+    let mut s = String::from("t,x,y,p\n");
+    for i in 0..c.bg.len() {
+        let t = if i == 2500 {
+            c.bg.t[i - 1] - 1
+        } else {
+            c.bg.t[i]
+        };
+        s += &format!("{t},{},{},{}\n", c.bg.x[i], c.bg.y[i], c.bg.p[i]);
+    }
+    std::fs::write(c.p("late.csv"), s).unwrap();
+    let out = c
+        .cmd_files(&c.p("late.csv"), &c.p("snow.h5"))
+        .args(["--brightness-value", "0.5", "--batch", "256"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    // Row 2502 of the file: the header, then event 2500 (0-based) on line 2502.
+    assert!(
+        starts_with_file(&err, &c.p("late.csv")) && err.contains("line 2502"),
+        "{err}"
+    );
+    assert_eq!(err.matches("late.csv").count(), 1, "{err}");
+    let left: Vec<_> = std::fs::read_dir(c.dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.contains("out"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}
