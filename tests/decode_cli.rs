@@ -370,3 +370,84 @@ fn convert_csv_columns_header_and_time_unit() {
     );
     assert!(!out.exists());
 }
+
+/// Peak RSS (kB) of `snowkey ARGS`, measured by `/usr/bin/time -f %M` around the child.
+fn peak_rss_kb(args: &[&std::ffi::OsStr]) -> u64 {
+    let out = std::process::Command::new("/usr/bin/time")
+        .args(["-f", "peak_rss_kb=%M"])
+        .arg(assert_cmd::cargo::cargo_bin("snowkey"))
+        .args(args)
+        .output()
+        .expect("/usr/bin/time (Debian package `time`)");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    err.lines()
+        .find_map(|l| l.strip_prefix("peak_rss_kb="))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no peak RSS in {err}"))
+}
+
+/// Recordings are never read whole (docs/cli.md, convert: memory stays bounded): converting
+/// a 12 M-event EVT 3.0 recording (156 MB as in-memory events) to EVT 2.0 and inspecting it
+/// peak below 100 MB, and the peak hardly grows from a 2 M-event prefix (a few seconds).
+#[test]
+fn convert_and_inspect_memory_does_not_grow_with_the_recording() {
+    let d = tempfile::tempdir().unwrap();
+    let size = snowkey::SensorSize::new(1280, 720);
+    let write = |name: &str, batches: usize| {
+        let p = d.path().join(name);
+        let mut sink = snowkey::io::create_sink(&p, None, size).unwrap();
+        let mut t0 = 0;
+        for k in 0..batches {
+            let opts = snowkey::io::prophesee::synth::SynthOptions {
+                size,
+                t0,
+                ..Default::default()
+            };
+            let ev = snowkey::io::prophesee::synth::synthetic_stream(1_000_000, k as u64, &opts);
+            t0 = *ev.t.last().unwrap();
+            sink.write(&ev).unwrap();
+        }
+        sink.finish().unwrap();
+        p
+    };
+    let (small, big) = (write("small.raw", 2), write("big.raw", 12));
+    let os = |s: &str| std::ffi::OsString::from(s);
+    let mut peaks = Vec::new();
+    for (inp, out) in [(&small, "small.evt2.raw"), (&big, "big.evt2.raw")] {
+        let conv = peak_rss_kb(&[
+            os("convert").as_os_str(),
+            inp.as_os_str(),
+            d.path().join(out).as_os_str(),
+            os("--to").as_os_str(),
+            os("evt2").as_os_str(),
+        ]);
+        let insp = peak_rss_kb(&[os("inspect").as_os_str(), inp.as_os_str()]);
+        peaks.push((conv, insp));
+    }
+    eprintln!(
+        "peak RSS kB (convert, inspect): 2 M events {:?}, 12 M events {:?}",
+        peaks[0], peaks[1]
+    );
+    let whole_kb = 12_000_000 * 13 / 1024;
+    for (what, small, big) in [
+        ("convert", peaks[0].0, peaks[1].0),
+        ("inspect", peaks[0].1, peaks[1].1),
+    ] {
+        assert!(
+            big < 100 * 1024,
+            "{what}: {big} kB (a whole read is {whole_kb} kB)"
+        );
+        assert!(
+            big < small + 30 * 1024,
+            "{what}: {small} kB -> {big} kB with 6x the events"
+        );
+    }
+    assert_eq!(
+        read_all(&d.path().join("big.evt2.raw"), &OpenOptions::default())
+            .unwrap()
+            .0
+            .len(),
+        12_000_000
+    );
+}
