@@ -160,8 +160,7 @@ fn check_sequence_events(dir: &Path) -> usize {
             .unwrap();
         let lab = lab.unwrap();
         let mut lost = false;
-        for i in 0..ev.len() {
-            let ti = ev.t[i];
+        for (&ti, &li) in ev.t.iter().zip(&lab) {
             if ti < w0 || ti >= w1 {
                 continue;
             }
@@ -170,7 +169,7 @@ fn check_sequence_events(dir: &Path) -> usize {
                 continue;
             }
             t.push(ti);
-            l.push(lab[i]);
+            l.push(li);
         }
         overlaps += lost as usize;
     }
