@@ -314,3 +314,131 @@ fn merge_manifests_refuses_missing_mixed_and_foreign_shards() {
     .unwrap();
     refused("shard manifests are of another recipe");
 }
+
+/// The recipe's `[composite]` options beyond the paper, generated (validated elsewhere,
+/// never run before): `haze_thinning`, `polarity = "physical"` and `refractory_us`, against a
+/// run of the same recipe without them. Thinning removes only background events the overlap
+/// rule kept (`kept_off = kept_on + thinned`, each kept event one of the plain run's);
+/// refractory drops snow before the contrast rule, so the snow kept is a subset of the
+/// plain run's; the physical polarity inverts whole pixels. All recorded in the meta.
+#[test]
+fn thinning_physical_polarity_and_refractory_generate_as_the_spec_says() {
+    use snowkey::io::evsnow_h5::EvsnowH5Reader;
+    use std::collections::{BTreeMap, BTreeSet};
+    let small = RECIPE
+        .replace(
+            "sequences = 2\nframes_per_sequence = 2",
+            "sequences = 1\nframes_per_sequence = 1",
+        )
+        .replace(
+            "[splits.test]\nsequences = 1\nframes_per_sequence = 2",
+            "[splits.test]\nsequences = 1\nframes_per_sequence = 1",
+        )
+        // Dim flakes, darker than the scene: the physical polarity has pixels to invert.
+        + "[lighting]\na_amb = 0.1\na_loc = 0.3\n";
+    let d = setup(&small);
+    ok(d.path(), &["--out", "plain", "--no-stats", "--jobs", "2"]);
+    let on = format!(
+        "{small}[composite]\nhaze_thinning = true\npolarity = \"physical\"\nrefractory_us = 400\n"
+    );
+    std::fs::write(d.path().join("r.toml"), on).unwrap();
+    ok(d.path(), &["--out", "opts", "--no-stats", "--jobs", "2"]);
+    let metas: Vec<String> = tree(&d.path().join("opts"))
+        .into_keys()
+        .filter(|k| k.contains("/meta/"))
+        .collect();
+    assert_eq!(metas.len(), 2);
+    let (mut thinned, mut refractory, mut flipped_pixels) = (0, 0, 0);
+    for k in &metas {
+        let read = |root: &str| -> serde_json::Value {
+            serde_json::from_slice(&std::fs::read(d.path().join(root).join(k)).unwrap()).unwrap()
+        };
+        let (a, b) = (read("plain"), read("opts"));
+        assert_eq!(b["composite"]["haze_thinning"], true, "{k}");
+        assert_eq!(b["composite"]["polarity"], "physical", "{k}");
+        assert_eq!(b["composite"]["refractory_us"], 400, "{k}");
+        // The meta counts events in the sample window; the same background and snow
+        // reach both runs.
+        let (ca, cb) = (&a["counts"], &b["counts"]);
+        let n = |c: &serde_json::Value, f: &str| c[f].as_u64().unwrap();
+        for f in ["background", "snow"] {
+            assert_eq!(
+                n(ca, &format!("{f}_kept")) + n(ca, &format!("{f}_dropped")),
+                n(cb, &format!("{f}_kept")) + n(cb, &format!("{f}_dropped")),
+                "{k}: {f} input differs: {ca} vs {cb}"
+            );
+        }
+        thinned += n(ca, "background_kept") - n(cb, "background_kept");
+        refractory += n(ca, "snow_kept") - n(cb, "snow_kept");
+        // The events themselves.
+        let name = k.rsplit('/').next().unwrap().trim_end_matches(".json");
+        let seq = k.rsplit_once("/meta/").unwrap().0;
+        let events = |root: &str| {
+            let p = d
+                .path()
+                .join(root)
+                .join(seq)
+                .join(format!("events/events_{name}.h5"));
+            EvsnowH5Reader::open(&p).unwrap().read_all().unwrap()
+        };
+        let ((ea, la), (eb, lb)) = (events("plain"), events("opts"));
+        let (la, lb) = (la.unwrap(), lb.unwrap());
+        let mut bg_a: BTreeMap<(i64, u16, u16, u8), i64> = BTreeMap::new();
+        let mut snow_a: BTreeMap<(i64, u16, u16), BTreeSet<u8>> = BTreeMap::new();
+        for i in 0..ea.len() {
+            if la[i] == 0 {
+                *bg_a
+                    .entry((ea.t[i], ea.x[i], ea.y[i], ea.p[i]))
+                    .or_default() += 1;
+            } else {
+                snow_a
+                    .entry((ea.t[i], ea.x[i], ea.y[i]))
+                    .or_default()
+                    .insert(ea.p[i]);
+            }
+        }
+        // Per pixel: does the physical run show the plain polarity or its inverse?
+        let mut flip: BTreeMap<(u16, u16), BTreeSet<bool>> = BTreeMap::new();
+        for i in 0..eb.len() {
+            if lb[i] == 0 {
+                let c = bg_a
+                    .entry((eb.t[i], eb.x[i], eb.y[i], eb.p[i]))
+                    .or_default();
+                *c -= 1;
+                assert!(
+                    *c >= 0,
+                    "{k}: a background event the plain run does not keep"
+                );
+            } else {
+                let pols = snow_a
+                    .get(&(eb.t[i], eb.x[i], eb.y[i]))
+                    .unwrap_or_else(|| panic!("{k}: a snow event the plain run does not keep"));
+                if pols.len() == 1 {
+                    let same = pols.contains(&eb.p[i]);
+                    flip.entry((eb.x[i], eb.y[i])).or_default().insert(!same);
+                }
+            }
+        }
+        for (px, f) in &flip {
+            assert_eq!(f.len(), 1, "{k}: pixel {px:?} both flipped and not");
+        }
+        // The contrast rule keeps all or none of a pixel's snow, and the polarity flips
+        // whole pixels: kept snow events of one pixel and polarity are the refractory
+        // filter's survivors, at least 400 µs apart.
+        let mut last: BTreeMap<(u16, u16, u8), i64> = BTreeMap::new();
+        for i in (0..eb.len()).filter(|&i| lb[i] == 1) {
+            if let Some(prev) = last.insert((eb.x[i], eb.y[i], eb.p[i]), eb.t[i]) {
+                assert!(
+                    eb.t[i] - prev >= 400,
+                    "{k}: snow {} µs after the last",
+                    eb.t[i] - prev
+                );
+            }
+        }
+        flipped_pixels += flip.values().filter(|f| f.contains(&true)).count();
+        assert!(flip.values().any(|f| f.contains(&false)) || flip.is_empty());
+    }
+    assert!(thinned > 0, "haze thinning removed nothing");
+    assert!(refractory > 0, "the refractory period dropped nothing");
+    assert!(flipped_pixels > 0, "the physical polarity inverted nothing");
+}
