@@ -322,6 +322,7 @@ fn merge_manifests_refuses_missing_mixed_and_foreign_shards() {
 /// refractory drops snow before the contrast rule, so the snow kept is a subset of the
 /// plain run's; the physical polarity inverts whole pixels. All recorded in the meta.
 #[test]
+#[allow(clippy::needless_range_loop)] // events and labels are parallel arrays
 fn thinning_physical_polarity_and_refractory_generate_as_the_spec_says() {
     use snowkey::io::evsnow_h5::EvsnowH5Reader;
     use std::collections::{BTreeMap, BTreeSet};
