@@ -309,3 +309,58 @@ fn calibration_errors_name_the_yaml() {
     let e = fails(&r, &out, "j.png");
     assert!(e.contains("1440 x 1080"), "{e}");
 }
+
+/// `--lighting night` takes the night defaults `a_amb = 0.9, a_loc = 1.2` (docs/frame.md)
+/// into b = min(1, a_amb A + a_loc G(L)) (G: sigma 15, radius 60, reflected borders), and
+/// `--mask-threshold` sets the mask to `coverage > threshold`; both recorded in frame.json.
+#[test]
+fn night_lighting_and_mask_threshold() {
+    let dir = tempfile::tempdir().unwrap();
+    let (ip, dp, img, d) = random_inputs(dir.path());
+    let (sp, snow) = snow_file(dir.path());
+    let out = dir.path().join("out");
+    snowkey()
+        .args(["frame", "--image"])
+        .arg(&ip)
+        .arg("--depth")
+        .arg(&dp)
+        .args(["--A", "0.2", "--beta", "0.9", "--exposure", "10000:40000"])
+        .args(["--lighting", "night", "--mask-threshold", "0.3", "--snow"])
+        .arg(&sp)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success();
+    let lum: Vec<f64> = (0..W * H)
+        .map(|i| {
+            let t = (-0.9 * d[i] as f64).exp();
+            let c = |k: usize| img.planes[k][i] * t + 0.2 * (1.0 - t);
+            luminance(c(0), c(1), c(2))
+        })
+        .collect();
+    let g = direct_gaussian(&lum, W, H, 15.0);
+    let want: Vec<u16> = g
+        .iter()
+        .map(|&v| u16_of((0.9 * 0.2 + 1.2 * v).min(1.0)))
+        .collect();
+    let got = grey16(&out.join("brightness.png"));
+    assert!(max_diff(&got, &want) <= 1, "night brightness.png");
+    let cov = covered_us(
+        &snow,
+        SensorSize::new(W as u16, H as u16),
+        Micros(10000),
+        Micros(40000),
+        PresenceParams::default(),
+    );
+    let mask = grey16(&out.join("mask.png"));
+    let above = cov.iter().filter(|&&c| c as f64 / 30000.0 > 0.3).count();
+    assert!(above > 0 && above < cov.iter().filter(|&&c| c > 0).count());
+    for (m, c) in mask.iter().zip(&cov) {
+        assert_eq!(*m > 0, *c as f64 / 30000.0 > 0.3);
+    }
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("frame.json")).unwrap()).unwrap();
+    assert_eq!(meta["snow"]["a_loc"], 1.2, "{}", meta["snow"]);
+    let text = meta.to_string();
+    assert!(text.contains("night") && text.contains("0.3"), "{text}");
+}
