@@ -122,3 +122,57 @@ fn xyt_views_and_sheet_render() {
         .clone();
     assert!(String::from_utf8_lossy(&e).contains("no sample"));
 }
+
+/// `stats --out` is replaced atomically: a run that fails (a corrupt snowy PNG) keeps the
+/// previous report byte for byte and leaves no temporary folder beside it.
+#[test]
+fn a_failed_stats_run_keeps_the_old_report() {
+    let ds = tempfile::tempdir().unwrap();
+    stats_fixture::build_evsnow(ds.path(), 1);
+    let snap = |root: &std::path::Path| {
+        let mut v = Vec::new();
+        let mut stack = vec![root.to_path_buf()];
+        while let Some(d) = stack.pop() {
+            for e in std::fs::read_dir(&d).unwrap() {
+                let p = e.unwrap().path();
+                if p.is_dir() {
+                    stack.push(p);
+                } else {
+                    v.push((p.clone(), std::fs::read(&p).unwrap()));
+                }
+            }
+        }
+        v.sort();
+        v
+    };
+    snowkey().arg("stats").arg(ds.path()).assert().success();
+    let stats = ds.path().join("stats");
+    let before = snap(&stats);
+    assert!(before.iter().any(|(p, _)| p.ends_with("report.md")));
+    let listing = |root: &std::path::Path| {
+        let mut v: Vec<String> = std::fs::read_dir(root)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        v.sort();
+        v
+    };
+    let root_before = listing(ds.path());
+    let victim = ds.path().join("train/seq_a/masked_images/000000.png");
+    assert!(victim.is_file());
+    std::fs::write(&victim, b"not a png").unwrap();
+    let out = snowkey().arg("stats").arg(ds.path()).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success(),
+        "stats should fail on {}",
+        victim.display()
+    );
+    assert!(err.contains("000000.png"), "{err}");
+    assert!(snap(&stats) == before, "the old report changed");
+    assert_eq!(
+        listing(ds.path()),
+        root_before,
+        "a temporary folder was left"
+    );
+}
