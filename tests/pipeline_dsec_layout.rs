@@ -263,6 +263,30 @@ fn an_incomplete_sequence_has_no_sequence_files() {
     let out = ok(d.path(), &["--out", "f", "--resume", "--no-stats"]);
     assert!(out.contains("1 generated, 5 already complete"), "{out}");
     assert!(seq.join(dsec::EVENTS).is_file());
+    // A later failure in the complete sequence (a damaged sample regenerated, failing)
+    // removes its now stale sequence files; the other sequences keep theirs.
+    let others: Vec<_> = seq_dirs(&d.path().join("f"))
+        .into_iter()
+        .filter(|p| p != &seq)
+        .map(|p| (p.clone(), std::fs::read(p.join(dsec::EVENTS)).unwrap()))
+        .collect();
+    for e in std::fs::read_dir(seq.join("images/left/gt")).unwrap() {
+        std::fs::write(e.unwrap().path(), b"damaged").unwrap();
+    }
+    fails(d.path(), &["--out", "f", "--resume", "--no-stats"], &env);
+    for f in [dsec::EVENTS, dsec::TIMESTAMPS, dsec::RECORD] {
+        assert!(
+            !seq.join(f).exists(),
+            "stale {f} of a sequence that is incomplete again"
+        );
+    }
+    for (p, bytes) in others {
+        assert!(
+            std::fs::read(p.join(dsec::EVENTS)).unwrap() == bytes,
+            "{}",
+            p.display()
+        );
+    }
 }
 
 /// SIGKILL at seeded random moments of the whole run (staging, samples, manifest, splits,
