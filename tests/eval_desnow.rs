@@ -109,3 +109,54 @@ fn desnow_refuses_a_non_empty_output_and_bad_parameters() {
     assert!(!out.join("keep.txt").exists());
     assert!(out.join("train/seq_a/000000.png").is_file());
 }
+
+/// `--split` restricts the run to one split; `--min-support` larger than any pixel's event
+/// count detects no flake, so every prediction is the snowy input itself; `--window-us`
+/// changes what the baseline sees (`--motion`: the test above).
+#[test]
+fn desnow_split_min_support_and_window_options() {
+    let root = tempfile::tempdir().unwrap();
+    let ds = root.path().join("ds");
+    stats_fixture::build_evsnow(&ds, 1);
+    let run = |name: &str, extra: &[&str]| {
+        let out = root.path().join(name);
+        snowkey()
+            .arg("desnow")
+            .arg(&ds)
+            .arg("--out")
+            .arg(&out)
+            .args(extra)
+            .assert()
+            .success();
+        out
+    };
+    let only_test = run("test_only", &["--split", "test"]);
+    let top: Vec<String> = std::fs::read_dir(&only_test)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    assert_eq!(top, vec!["test".to_string()]);
+    let samples = snowkey::stats::scan(&ds).unwrap().samples;
+    let pixels = |p: &Path| image::open(p).unwrap().into_rgb8().into_raw();
+    let pred = |out: &Path, s: &snowkey::stats::SampleFiles| {
+        out.join(&s.split)
+            .join(&s.sequence)
+            .join(format!("{}.png", s.name))
+    };
+    let none = run("none", &["--min-support", "1000000000"]);
+    let default = run("default", &[]);
+    let wide = run("wide", &["--window-us", "200"]);
+    let mut changed = (0, 0);
+    for s in &samples {
+        assert!(
+            pixels(&pred(&none, s)) == pixels(&s.snowy),
+            "{}: nothing detected must leave the snowy image",
+            s.name
+        );
+        let d = pixels(&pred(&default, s));
+        changed.0 += (d != pixels(&s.snowy)) as usize;
+        changed.1 += (d != pixels(&pred(&wide, s))) as usize;
+    }
+    assert_eq!(changed.0, samples.len(), "the default run removes flakes");
+    assert!(changed.1 > 0, "--window-us 200 changes nothing");
+}
