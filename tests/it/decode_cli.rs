@@ -311,3 +311,143 @@ fn roi_and_time_shift() {
     assert!(got == exp);
     assert!(err.contains("outside the ROI dropped"), "{err}");
 }
+
+/// `--csv-columns`, `--csv-header` and `--time-unit` (docs/formats.md): a headerless
+/// `x;y;p;t` file in seconds, a header of unknown names overridden by the flags, integer
+/// times read as seconds; the output CSV is `t,x,y,p` in integer µs (rounded).
+#[test]
+fn convert_csv_columns_header_and_time_unit() {
+    let d = tempfile::tempdir().unwrap();
+    let want = "t,x,y,p\n1500,3,4,1\n2000001,5,6,0\n2000002,7,0,1\n";
+    let check = |name: &str, text: &str, flags: &[&str]| {
+        let inp = d.path().join(name);
+        std::fs::write(&inp, text).unwrap();
+        let out = d.path().join(format!("{name}.out.csv"));
+        let mut args = vec![s(&inp), s(&out)];
+        args.extend_from_slice(flags);
+        let (ok, err) = convert(&args);
+        assert!(ok, "{name}: {err}");
+        assert_eq!(std::fs::read_to_string(&out).unwrap(), want, "{name}");
+    };
+    let body = "3;4;1;0.0015\n5;6;0;2.0000014\n7;0;1;2.0000016\n";
+    check(
+        "cols.csv",
+        body,
+        &["--csv-columns", "x,y,p,t", "--time-unit", "s"],
+    );
+    // Decimal times are seconds under `auto` too.
+    check("auto.csv", body, &["--csv-columns", "x,y,p,t"]);
+    // A header whose names mean nothing is skipped with `yes` and the flags give the order.
+    check(
+        "hdr.csv",
+        &format!("a;b;c;d\n{body}"),
+        &["--csv-columns", "x,y,p,t", "--csv-header", "yes"],
+    );
+    // Integer times in µs, the default; the same file with `--time-unit s` is 10^6 times later.
+    check(
+        "us.csv",
+        "1500,3,4,1\n2000001,5,6,0\n2000002,7,0,1\n",
+        &["--csv-header", "no", "--time-unit", "us"],
+    );
+    let inp = d.path().join("s.csv");
+    std::fs::write(&inp, "1,3,4,1\n2,5,6,0\n").unwrap();
+    let out = d.path().join("s.out.csv");
+    let (ok, err) = convert(&[s(&inp), s(&out), "--time-unit", "s"]);
+    assert!(ok, "{err}");
+    assert_eq!(
+        std::fs::read_to_string(&out).unwrap(),
+        "t,x,y,p\n1000000,3,4,1\n2000000,5,6,0\n"
+    );
+    // Without the flags the headerless x;y;p;t file is read as t,x,y,p: polarity 0.0015 is
+    // an error naming the line, and nothing is written.
+    let inp = d.path().join("cols.csv");
+    let out = d.path().join("plain.csv");
+    let (ok, err) = convert(&[s(&inp), s(&out)]);
+    assert!(!ok && err.contains("line 1"), "{err}");
+    assert!(
+        err.starts_with(&format!("error: {}", inp.display())),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
+
+/// Peak RSS (kB) of `snowkey ARGS`, measured by `/usr/bin/time -f %M` around the child.
+fn peak_rss_kb(args: &[&std::ffi::OsStr]) -> u64 {
+    let out = std::process::Command::new("/usr/bin/time")
+        .args(["-f", "peak_rss_kb=%M"])
+        .arg(assert_cmd::cargo::cargo_bin("snowkey"))
+        .args(args)
+        .output()
+        .expect("/usr/bin/time (Debian package `time`)");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    err.lines()
+        .find_map(|l| l.strip_prefix("peak_rss_kb="))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no peak RSS in {err}"))
+}
+
+/// Recordings are never read whole (docs/cli.md, convert: memory stays bounded): converting
+/// a 12 M-event EVT 3.0 recording (156 MB as in-memory events) to EVT 2.0 and inspecting it
+/// peak below 100 MB, and the peak hardly grows from a 2 M-event prefix (a few seconds).
+#[test]
+fn convert_and_inspect_memory_does_not_grow_with_the_recording() {
+    let d = tempfile::tempdir().unwrap();
+    let size = snowkey::SensorSize::new(1280, 720);
+    let write = |name: &str, batches: usize| {
+        let p = d.path().join(name);
+        let mut sink = snowkey::io::create_sink(&p, None, size).unwrap();
+        let mut t0 = 0;
+        for k in 0..batches {
+            let opts = snowkey::io::prophesee::synth::SynthOptions {
+                size,
+                t0,
+                ..Default::default()
+            };
+            let ev = snowkey::io::prophesee::synth::synthetic_stream(1_000_000, k as u64, &opts);
+            t0 = *ev.t.last().unwrap();
+            sink.write(&ev).unwrap();
+        }
+        sink.finish().unwrap();
+        p
+    };
+    let (small, big) = (write("small.raw", 2), write("big.raw", 12));
+    let os = |s: &str| std::ffi::OsString::from(s);
+    let mut peaks = Vec::new();
+    for (inp, out) in [(&small, "small.evt2.raw"), (&big, "big.evt2.raw")] {
+        let conv = peak_rss_kb(&[
+            os("convert").as_os_str(),
+            inp.as_os_str(),
+            d.path().join(out).as_os_str(),
+            os("--to").as_os_str(),
+            os("evt2").as_os_str(),
+        ]);
+        let insp = peak_rss_kb(&[os("inspect").as_os_str(), inp.as_os_str()]);
+        peaks.push((conv, insp));
+    }
+    eprintln!(
+        "peak RSS kB (convert, inspect): 2 M events {:?}, 12 M events {:?}",
+        peaks[0], peaks[1]
+    );
+    let whole_kb = 12_000_000 * 13 / 1024;
+    for (what, small, big) in [
+        ("convert", peaks[0].0, peaks[1].0),
+        ("inspect", peaks[0].1, peaks[1].1),
+    ] {
+        assert!(
+            big < 100 * 1024,
+            "{what}: {big} kB (a whole read is {whole_kb} kB)"
+        );
+        assert!(
+            big < small + 30 * 1024,
+            "{what}: {small} kB -> {big} kB with 6x the events"
+        );
+    }
+    assert_eq!(
+        read_all(&d.path().join("big.evt2.raw"), &OpenOptions::default())
+            .unwrap()
+            .0
+            .len(),
+        12_000_000
+    );
+}

@@ -9,7 +9,6 @@ use assert_cmd::Command;
 use snowkey::dataset::dsec;
 use snowkey::io::dsec::DsecEventFile;
 use snowkey::io::evsnow_h5::EvsnowH5Reader;
-use snowkey::Micros;
 use std::path::Path;
 
 /// The fixture recipe in the DSEC-like layout.
@@ -128,7 +127,11 @@ fn check_ms_to_idx(dir: &Path) -> usize {
     (end_ms - rel.last().unwrap() / 1000) as usize
 }
 
-/// Sequence events = concatenation of each part's `[c0, c1)` (the overlap rule), labels too.
+/// Sequence events = the union of the sample windows in time order, the earlier window
+/// winning (docs/dataset.md), written from that statement: with samples sorted by (window
+/// start, end, name), an event of sample k at time t is in the sequence iff t lies in its
+/// own window `[W0_k, W1_k)` and in no earlier sample's window. Labels follow. Returns the
+/// number of samples that lose events to an earlier window.
 fn check_sequence_events(dir: &Path) -> usize {
     let mut metas = Vec::new();
     for e in std::fs::read_dir(dir.join("meta")).unwrap() {
@@ -136,33 +139,38 @@ fn check_sequence_events(dir: &Path) -> usize {
             serde_json::from_slice(&std::fs::read(e.unwrap().path()).unwrap()).unwrap();
         metas.push(m);
     }
-    metas.sort_by_key(|m| m["window"]["t0"].as_i64().unwrap());
-    let windows: Vec<(Micros, Micros)> = metas
-        .iter()
-        .map(|m| {
-            let w = &m["window"];
-            (
-                Micros(w["t0"].as_i64().unwrap()),
-                Micros(w["t1"].as_i64().unwrap()),
-            )
-        })
-        .collect();
+    let win = |m: &serde_json::Value| {
+        let w = &m["window"];
+        (w["t0"].as_i64().unwrap(), w["t1"].as_i64().unwrap())
+    };
+    metas.sort_by_key(|m| (win(m), m["name"].as_str().unwrap().to_string()));
     let f = DsecEventFile::open(dir.join(dsec::EVENTS)).unwrap();
-    assert_eq!(f.t_offset(), windows[0].0 .0);
+    assert_eq!(f.t_offset(), win(&metas[0]).0);
     let all = f.read_range(0, f.len()).unwrap();
     let labels = f.read_labels(0, f.len()).unwrap().expect("events/label");
     let (mut t, mut l) = (Vec::new(), Vec::new());
     let mut overlaps = 0;
-    for (m, c) in metas.iter().zip(dsec::contributions(&windows)) {
+    for (k, m) in metas.iter().enumerate() {
+        let (w0, w1) = win(m);
         let name = m["name"].as_str().unwrap();
         let (ev, lab) = EvsnowH5Reader::open(dir.join(dsec::part(name)))
             .unwrap()
             .read_all()
             .unwrap();
-        let r = ev.window_range(c.0, c.1);
-        overlaps += (r.start > 0) as usize;
-        t.extend_from_slice(&ev.t[r.clone()]);
-        l.extend_from_slice(&lab.unwrap()[r]);
+        let lab = lab.unwrap();
+        let mut lost = false;
+        for (&ti, &li) in ev.t.iter().zip(&lab) {
+            if ti < w0 || ti >= w1 {
+                continue;
+            }
+            if metas[..k].iter().map(win).any(|(a, b)| a <= ti && ti < b) {
+                lost = true;
+                continue;
+            }
+            t.push(ti);
+            l.push(li);
+        }
+        overlaps += lost as usize;
     }
     assert_eq!(
         all.t,
@@ -254,4 +262,51 @@ fn an_incomplete_sequence_has_no_sequence_files() {
     let out = ok(d.path(), &["--out", "f", "--resume", "--no-stats"]);
     assert!(out.contains("1 generated, 5 already complete"), "{out}");
     assert!(seq.join(dsec::EVENTS).is_file());
+    // A later failure in the complete sequence (a damaged sample regenerated, failing)
+    // removes its now stale sequence files; the other sequences keep theirs.
+    let others: Vec<_> = seq_dirs(&d.path().join("f"))
+        .into_iter()
+        .filter(|p| p != &seq)
+        .map(|p| (p.clone(), std::fs::read(p.join(dsec::EVENTS)).unwrap()))
+        .collect();
+    for e in std::fs::read_dir(seq.join("images/left/gt")).unwrap() {
+        std::fs::write(e.unwrap().path(), b"damaged").unwrap();
+    }
+    fails(d.path(), &["--out", "f", "--resume", "--no-stats"], &env);
+    for f in [dsec::EVENTS, dsec::TIMESTAMPS, dsec::RECORD] {
+        assert!(
+            !seq.join(f).exists(),
+            "stale {f} of a sequence that is incomplete again"
+        );
+    }
+    for (p, bytes) in others {
+        assert!(
+            std::fs::read(p.join(dsec::EVENTS)).unwrap() == bytes,
+            "{}",
+            p.display()
+        );
+    }
+}
+
+/// SIGKILL at seeded random moments of the whole run (staging, samples, manifest, splits,
+/// stats, the sequence step), repeated, then `--resume`: always the uninterrupted dataset.
+/// Slow (about 8 full runs): `make test-slow`.
+#[test]
+#[ignore = "slow: make test-slow"]
+fn sigkill_at_random_moments_then_resume_equals_an_uninterrupted_run() {
+    let d = setup(&recipe());
+    let t = std::time::Instant::now();
+    ok(d.path(), &["--out", "full/ds", "--jobs", "2"]);
+    let full_time = t.elapsed();
+    let phases = kill_and_resume_rounds(
+        d.path(),
+        &d.path().join("full/ds"),
+        full_time,
+        &["--jobs", "2"],
+        4,
+        3,
+        16,
+    );
+    eprintln!("full run {full_time:?}; kills:\n{}", phases.join("\n"));
+    assert!(phases.len() >= 4, "{phases:?}");
 }

@@ -130,14 +130,35 @@ fn an_output_folder_of_another_recipe_is_refused_before_any_work() {
     std::fs::write(d.path().join("misc/notes.txt"), "mine").unwrap();
     let err = fails(d.path(), &["--out", "misc"], &[]);
     assert!(err.contains("holds no snowkey dataset"), "{err}");
-    // --force replaces the old dataset.
+    // --force replaces the old dataset's files (split folders, manifest, splits, stats,
+    // recipe, .snowkey) and nothing else: files of the user's beside them survive.
+    let o = d.path().join("o");
+    std::fs::write(o.join("notes.txt"), "mine").unwrap();
+    std::fs::create_dir(o.join("mine")).unwrap();
+    std::fs::write(o.join("mine/data.bin"), [1u8, 2, 3]).unwrap();
+    std::fs::write(o.join("train/stale.txt"), "old split folder").unwrap();
     ok(
         d.path(),
         &["--out", "o", "--force", "--no-stats", "--jobs", "2"],
     );
     let m: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(d.path().join("o/manifest.json")).unwrap()).unwrap();
+        serde_json::from_slice(&std::fs::read(o.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(m["samples"].as_array().unwrap().len(), 6);
+    assert_eq!(
+        std::fs::read_to_string(o.join("notes.txt")).unwrap(),
+        "mine"
+    );
+    assert_eq!(std::fs::read(o.join("mine/data.bin")).unwrap(), [1, 2, 3]);
+    assert!(
+        !o.join("train/stale.txt").exists(),
+        "the old split folder was kept"
+    );
+    // The old recipe's samples are gone: every meta is the new recipe's.
+    let hash = m["recipe_hash"].as_str().unwrap().to_string();
+    for (k, v) in tree(&o).iter().filter(|(k, _)| k.contains("/meta/")) {
+        let meta: serde_json::Value = serde_json::from_slice(v).unwrap();
+        assert_eq!(meta["recipe_hash"].as_str(), Some(hash.as_str()), "{k}");
+    }
 }
 
 #[test]
@@ -160,4 +181,264 @@ fn too_few_frames_fails_at_plan_time() {
     let err = fails(d.path(), &["--out", "x"], &[]);
     assert!(err.contains("has 5 frames"), "{err}");
     assert!(!d.path().join("x").exists(), "no output on a plan error");
+}
+
+/// SIGKILL at seeded random moments of an EVSnow-layout run with stats, repeated, then
+/// `--resume`: always the uninterrupted dataset. Slow: `make test-slow`.
+#[test]
+#[ignore = "slow: make test-slow"]
+fn sigkill_at_random_moments_then_resume_equals_an_uninterrupted_run() {
+    let d = setup(RECIPE);
+    let t = std::time::Instant::now();
+    ok(d.path(), &["--out", "full/ds", "--jobs", "1"]);
+    let full_time = t.elapsed();
+    let phases = kill_and_resume_rounds(
+        d.path(),
+        &d.path().join("full/ds"),
+        full_time,
+        &["--jobs", "1"],
+        4,
+        3,
+        15,
+    );
+    eprintln!("full run {full_time:?}; kills:\n{}", phases.join("\n"));
+    assert!(phases.len() >= 4, "{phases:?}");
+}
+
+/// Usage errors stop before any work: `--fail-fast` with `--keep-going`, a shard outside
+/// `0 <= I < N`, a shard that is not a number; nothing is created.
+#[test]
+fn conflicting_flags_and_bad_shards_fail_before_any_work() {
+    let d = setup(RECIPE);
+    let e = fails(
+        d.path(),
+        &["--out", "o", "--fail-fast", "--keep-going"],
+        &[],
+    );
+    assert!(
+        e.contains("--fail-fast") && e.contains("--keep-going"),
+        "{e}"
+    );
+    for (shard, want) in [
+        ("2/2", "need 0 <= I < N"),
+        ("0/0", "need 0 <= I < N"),
+        ("5/3", "need 0 <= I < N"),
+        ("x/2", "`x` is not a shard index"),
+        ("1/y", "`y` is not a shard count"),
+    ] {
+        let e = fails(d.path(), &["--out", "o", "--shard", shard], &[]);
+        assert!(e.contains("--shard") && e.contains(want), "{shard}: {e}");
+    }
+    // A negative index reads as another flag: refused by the argument parser.
+    let e = fails(d.path(), &["--out", "o", "--shard", "-1/2"], &[]);
+    assert!(e.contains("'-1'"), "{e}");
+    assert!(
+        !d.path().join("o").exists(),
+        "a usage error created the output"
+    );
+}
+
+/// `--fail-fast` stops starting samples after the first failure: with one job and the
+/// plan's first sample failing, none of the five others is generated (without it all five
+/// are, `a_failing_sample_is_isolated_and_reported`).
+#[test]
+fn fail_fast_starts_no_sample_after_the_first_failure() {
+    let d = setup(RECIPE);
+    let env = [("SNOWKEY_FAIL_SAMPLE", "zurich_synth_00_b_s000/000001")];
+    let e = fails(
+        d.path(),
+        &["--out", "f", "--jobs", "1", "--fail-fast", "--no-stats"],
+        &env,
+    );
+    assert!(e.contains("zurich_synth_00_b_s000/000001"), "{e}");
+    let done = if d.path().join("f").exists() {
+        samples_in(&d.path().join("f"))
+    } else {
+        0
+    };
+    assert_eq!(done, 0, "samples generated after the first failure");
+}
+
+/// `--merge-manifests` refuses missing shards, shard manifests of mixed counts or of
+/// different recipes, and shards of another recipe than the one given; each refusal names
+/// the folder or file and writes no manifest.json, splits/ or stats/.
+#[test]
+fn merge_manifests_refuses_missing_mixed_and_foreign_shards() {
+    let d = setup(RECIPE);
+    ok(d.path(), &["--out", "m", "--shard", "0/2", "--no-stats"]);
+    let m = d.path().join("m");
+    let s0 = m.join("manifest.shard-0-of-2.json");
+    let shard0: serde_json::Value = serde_json::from_slice(&std::fs::read(&s0).unwrap()).unwrap();
+    let write = |name: &str, f: &dyn Fn(&mut serde_json::Value)| {
+        let mut v = shard0.clone();
+        f(&mut v);
+        std::fs::write(m.join(name), serde_json::to_vec(&v).unwrap()).unwrap();
+    };
+    let refused = |want: &str| {
+        let e = fails(d.path(), &["--out", "m", "--merge-manifests"], &[]);
+        assert!(e.contains(want), "expected `{want}`: {e}");
+        for f in ["manifest.json", "splits", "stats"] {
+            assert!(!m.join(f).exists(), "{f} written by a refused merge");
+        }
+        e
+    };
+    let e = refused("shards 1 of 2 are missing");
+    // Named as given (`--out m`).
+    assert!(e.starts_with("error: m: "), "{e}");
+    // Shard 1 of another recipe.
+    write("manifest.shard-1-of-2.json", &|v| {
+        v["shard"]["index"] = 1.into();
+        v["recipe_hash"] = "0".repeat(64).into();
+    });
+    refused("shard manifests of different recipes");
+    std::fs::remove_file(m.join("manifest.shard-1-of-2.json")).unwrap();
+    // A manifest of a 3-way split among those of a 2-way split.
+    write("manifest.shard-0-of-3.json", &|v| {
+        v["shard"]["count"] = 3.into();
+    });
+    let e = refused("differs from the other manifests'");
+    assert!(e.contains("manifest.shard-"), "{e}");
+    std::fs::remove_file(m.join("manifest.shard-0-of-3.json")).unwrap();
+    // Complete shards, but of another recipe than r.toml.
+    write("manifest.shard-1-of-2.json", &|v| {
+        v["shard"]["index"] = 1.into();
+        v["samples"] = serde_json::json!([]);
+        v["sequences"] = serde_json::json!([]);
+        v["inputs"] = serde_json::json!([]);
+    });
+    std::fs::write(
+        d.path().join("r.toml"),
+        RECIPE.replace("seed = 3", "seed = 4"),
+    )
+    .unwrap();
+    refused("shard manifests are of another recipe");
+}
+
+/// The recipe's `[composite]` options beyond the paper, generated (validated elsewhere,
+/// never run before): `haze_thinning`, `polarity = "physical"` and `refractory_us`, against a
+/// run of the same recipe without them. Thinning removes only background events the overlap
+/// rule kept (`kept_off = kept_on + thinned`, each kept event one of the plain run's);
+/// refractory drops snow before the contrast rule, so the snow kept is a subset of the
+/// plain run's; the physical polarity inverts whole pixels. All recorded in the meta.
+#[test]
+#[allow(clippy::needless_range_loop)] // events and labels are parallel arrays
+fn thinning_physical_polarity_and_refractory_generate_as_the_spec_says() {
+    use snowkey::io::evsnow_h5::EvsnowH5Reader;
+    use std::collections::{BTreeMap, BTreeSet};
+    let small = RECIPE
+        .replace(
+            "sequences = 2\nframes_per_sequence = 2",
+            "sequences = 1\nframes_per_sequence = 1",
+        )
+        .replace(
+            "[splits.test]\nsequences = 1\nframes_per_sequence = 2",
+            "[splits.test]\nsequences = 1\nframes_per_sequence = 1",
+        )
+        // Dim flakes, darker than the scene: the physical polarity has pixels to invert.
+        + "[lighting]\na_amb = 0.1\na_loc = 0.3\n";
+    let d = setup(&small);
+    ok(d.path(), &["--out", "plain", "--no-stats", "--jobs", "2"]);
+    let on = format!(
+        "{small}[composite]\nhaze_thinning = true\npolarity = \"physical\"\nrefractory_us = 400\n"
+    );
+    std::fs::write(d.path().join("r.toml"), on).unwrap();
+    ok(d.path(), &["--out", "opts", "--no-stats", "--jobs", "2"]);
+    let metas: Vec<String> = tree(&d.path().join("opts"))
+        .into_keys()
+        .filter(|k| k.contains("/meta/"))
+        .collect();
+    assert_eq!(metas.len(), 2);
+    let (mut thinned, mut refractory, mut flipped_pixels) = (0, 0, 0);
+    for k in &metas {
+        let read = |root: &str| -> serde_json::Value {
+            serde_json::from_slice(&std::fs::read(d.path().join(root).join(k)).unwrap()).unwrap()
+        };
+        let (a, b) = (read("plain"), read("opts"));
+        assert_eq!(b["composite"]["haze_thinning"], true, "{k}");
+        assert_eq!(b["composite"]["polarity"], "physical", "{k}");
+        assert_eq!(b["composite"]["refractory_us"], 400, "{k}");
+        // The meta counts events in the sample window; the same background and snow
+        // reach both runs.
+        let (ca, cb) = (&a["counts"], &b["counts"]);
+        let n = |c: &serde_json::Value, f: &str| c[f].as_u64().unwrap();
+        for f in ["background", "snow"] {
+            assert_eq!(
+                n(ca, &format!("{f}_kept")) + n(ca, &format!("{f}_dropped")),
+                n(cb, &format!("{f}_kept")) + n(cb, &format!("{f}_dropped")),
+                "{k}: {f} input differs: {ca} vs {cb}"
+            );
+        }
+        thinned += n(ca, "background_kept") - n(cb, "background_kept");
+        refractory += n(ca, "snow_kept") - n(cb, "snow_kept");
+        // The events themselves.
+        let name = k.rsplit('/').next().unwrap().trim_end_matches(".json");
+        let seq = k.rsplit_once("/meta/").unwrap().0;
+        let events = |root: &str| {
+            let p = d
+                .path()
+                .join(root)
+                .join(seq)
+                .join(format!("events/events_{name}.h5"));
+            EvsnowH5Reader::open(&p).unwrap().read_all().unwrap()
+        };
+        let ((ea, la), (eb, lb)) = (events("plain"), events("opts"));
+        let (la, lb) = (la.unwrap(), lb.unwrap());
+        let mut bg_a: BTreeMap<(i64, u16, u16, u8), i64> = BTreeMap::new();
+        let mut snow_a: BTreeMap<(i64, u16, u16), BTreeSet<u8>> = BTreeMap::new();
+        for i in 0..ea.len() {
+            if la[i] == 0 {
+                *bg_a
+                    .entry((ea.t[i], ea.x[i], ea.y[i], ea.p[i]))
+                    .or_default() += 1;
+            } else {
+                snow_a
+                    .entry((ea.t[i], ea.x[i], ea.y[i]))
+                    .or_default()
+                    .insert(ea.p[i]);
+            }
+        }
+        // Per pixel: does the physical run show the plain polarity or its inverse?
+        let mut flip: BTreeMap<(u16, u16), BTreeSet<bool>> = BTreeMap::new();
+        for i in 0..eb.len() {
+            if lb[i] == 0 {
+                let c = bg_a
+                    .entry((eb.t[i], eb.x[i], eb.y[i], eb.p[i]))
+                    .or_default();
+                *c -= 1;
+                assert!(
+                    *c >= 0,
+                    "{k}: a background event the plain run does not keep"
+                );
+            } else {
+                let pols = snow_a
+                    .get(&(eb.t[i], eb.x[i], eb.y[i]))
+                    .unwrap_or_else(|| panic!("{k}: a snow event the plain run does not keep"));
+                if pols.len() == 1 {
+                    let same = pols.contains(&eb.p[i]);
+                    flip.entry((eb.x[i], eb.y[i])).or_default().insert(!same);
+                }
+            }
+        }
+        for (px, f) in &flip {
+            assert_eq!(f.len(), 1, "{k}: pixel {px:?} both flipped and not");
+        }
+        // The contrast rule keeps all or none of a pixel's snow, and the polarity flips
+        // whole pixels: kept snow events of one pixel and polarity are the refractory
+        // filter's survivors, at least 400 µs apart.
+        let mut last: BTreeMap<(u16, u16, u8), i64> = BTreeMap::new();
+        for i in (0..eb.len()).filter(|&i| lb[i] == 1) {
+            if let Some(prev) = last.insert((eb.x[i], eb.y[i], eb.p[i]), eb.t[i]) {
+                assert!(
+                    eb.t[i] - prev >= 400,
+                    "{k}: snow {} µs after the last",
+                    eb.t[i] - prev
+                );
+            }
+        }
+        flipped_pixels += flip.values().filter(|f| f.contains(&true)).count();
+        assert!(flip.values().any(|f| f.contains(&false)) || flip.is_empty());
+    }
+    assert!(thinned > 0, "haze thinning removed nothing");
+    assert!(refractory > 0, "the refractory period dropped nothing");
+    assert!(flipped_pixels > 0, "the physical polarity inverted nothing");
 }
