@@ -73,7 +73,7 @@ test: lint test-rust test-python test-python-pkg
 # then --resume, in both layouts (minutes). Not the plot regenerators of simulate_plot.rs.
 SLOW_TESTS := pipeline_generate pipeline_dsec_layout
 test-slow: setup
-	ORT_DYLIB_PATH="$(ORT_LIB)" cargo test --release $(addprefix --test ,$(SLOW_TESTS)) -- --ignored
+	ORT_DYLIB_PATH="$(ORT_LIB)" cargo test --release --test it -- --ignored $(addsuffix ::,$(SLOW_TESTS))
 
 # The Python package (docs/python.md): an abi3 wheel built by maturin from python/ (the
 # release profile, reusing the library `cargo build --release` compiled), installed into .venv.

@@ -11,8 +11,7 @@ use snowkey::io::dsec::{DsecWriteOptions, DsecWriter};
 use snowkey::io::images::{self, Rgb};
 use std::path::{Path, PathBuf};
 
-mod render_common;
-use render_common::{direct_gaussian, luminance, max_diff, u16_of};
+use crate::render_common::{direct_gaussian, luminance, max_diff, u16_of};
 
 const W: usize = 64;
 const H: usize = 48;

@@ -5,8 +5,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use snowkey::render::{self, Blend, Grey, Rgb, SnowLight};
 
-mod render_common;
-use render_common::direct_gaussian;
+use crate::render_common::direct_gaussian;
 
 fn random_rgb(rng: &mut ChaCha8Rng, w: usize, h: usize) -> Rgb {
     let mut p = || (0..w * h).map(|_| rng.random::<f64>()).collect::<Vec<_>>();

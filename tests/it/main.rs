@@ -4,6 +4,7 @@
 mod composite_common;
 mod dsec_common;
 mod pipeline_common;
+mod render_common;
 mod stats_fixture;
 
 mod augment_props;
