@@ -111,7 +111,7 @@ fn writer_round_trip_with_labels_and_ms_to_idx() {
         t_offset: Some(1_000_000_000),
         with_label: true,
         chunk: 4096,
-        zstd_level: 3,
+        compression: snowkey::io::Compression::Zstd(3),
     };
     let mut w = DsecWriter::create(&path, opts).unwrap();
     for (a, b) in [
@@ -279,5 +279,68 @@ fn direct_chunk_reads_equal_hdf5_reads() {
                 slow.read_range(a, b).unwrap()
             );
         }
+    }
+}
+
+/// Chunks are compressed on the rayon pool and written in index order: the file's bytes
+/// are the same for 1, 2 and 3 threads, for every compression, and read back as written
+/// (also through libhdf5's own filter, `disable_direct_reads`). Chunks of 1000 and 150 k
+/// events: several parallel batches and a partial last chunk.
+#[test]
+fn writer_bytes_do_not_depend_on_thread_count() {
+    use snowkey::io::Compression;
+    let dir = tempfile::tempdir().unwrap();
+    let ev = synthetic(150_000, 3_000_000, 5);
+    let labels: Vec<u8> = (0..ev.len()).map(|i| (i % 5 == 0) as u8).collect();
+    for comp in [
+        Compression::Zstd(1),
+        Compression::Zstd(5),
+        Compression::Lz4(5),
+        Compression::Deflate(4),
+        Compression::None,
+    ] {
+        let mut files = Vec::new();
+        for threads in [1, 2, 3] {
+            let path = dir.path().join(format!("{threads}.h5"));
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let opts = DsecWriteOptions {
+                    with_label: true,
+                    chunk: 1000,
+                    compression: comp,
+                    ..Default::default()
+                };
+                let mut w = DsecWriter::create(&path, opts).unwrap();
+                for (a, b) in [(0, 7), (7, 60_000), (60_000, ev.len())] {
+                    w.write(&ev.slice(a..b), Some(&labels[a..b])).unwrap();
+                }
+                w.finish().unwrap();
+            });
+            files.push(std::fs::read(&path).unwrap());
+            for direct in [true, false] {
+                let mut f = DsecEventFile::open(&path).unwrap();
+                if !direct {
+                    f.disable_direct_reads();
+                }
+                assert_eq!(f.read_range(0, f.len()).unwrap(), ev, "{comp}");
+                assert_eq!(f.read_labels(0, f.len()).unwrap().unwrap(), labels);
+            }
+        }
+        assert!(files[0] == files[1], "{comp}: 1 and 2 threads differ");
+        assert!(files[0] == files[2], "{comp}: 1 and 3 threads differ");
+        // The filter recorded is the one asked for (Blosc 32001 with its codec and level).
+        let f = hdf5::File::open(dir.path().join("1.h5")).unwrap();
+        let filters = f.dataset("events/t").unwrap().filters();
+        use hdf5::filters::{Blosc, BloscShuffle, Filter};
+        let want = match comp {
+            Compression::Zstd(l) => vec![Filter::Blosc(Blosc::ZStd, l, BloscShuffle::Byte)],
+            Compression::Lz4(l) => vec![Filter::Blosc(Blosc::LZ4, l, BloscShuffle::Byte)],
+            Compression::Deflate(l) => vec![Filter::Deflate(l)],
+            Compression::None => vec![],
+        };
+        assert_eq!(filters, want, "{comp}");
     }
 }

@@ -26,7 +26,7 @@ def iter_events(
 ) -> Iterator[Tuple[int, np.ndarray]]: ...
 def write_events(
     path: PathLike, events: Events, *, width: int, height: int,
-    layout: Optional[str] = "dsec", compression: int = 5,
+    layout: Optional[str] = "dsec", compression: Union[str, int, None] = None,
 ) -> None: ...
 def composite(
     background: Events, snow: Events, luminance: npt.ArrayLike, brightness: Union[float, npt.ArrayLike], *,

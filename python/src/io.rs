@@ -227,7 +227,7 @@ impl EventIter {
 
 /// `write_events(path, x, y, t, p, label, width, height, layout, compression)`.
 #[pyfunction]
-#[pyo3(signature = (path, events, label, *, width, height, layout=None, compression=5))]
+#[pyo3(signature = (path, events, label, *, width, height, layout=None, compression=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn write_events(
     py: Python<'_>,
@@ -237,8 +237,17 @@ pub fn write_events(
     width: u16,
     height: u16,
     layout: Option<String>,
-    compression: u8,
+    compression: Option<Bound<'_, PyAny>>,
 ) -> PyResult<()> {
+    // A string as `--compression` takes it, or (as before) an int: the zstd level.
+    let compression = match compression {
+        None => skio::Compression::DEFAULT,
+        Some(c) => match c.extract::<u8>() {
+            Ok(level) => format!("zstd:{level}").parse(),
+            Err(_) => c.extract::<String>()?.parse::<skio::Compression>(),
+        }
+        .map_err(|e| value(format!("compression {e}")))?,
+    };
     let ev = events.to_events()?;
     let labels: Option<Vec<u8>> = label.map(|l| l.as_array().to_vec());
     if let Some(l) = &labels {
@@ -271,7 +280,7 @@ pub fn write_events(
             Format::DsecH5 => {
                 let opts = DsecWriteOptions {
                     with_label: labels.is_some(),
-                    zstd_level: compression,
+                    compression,
                     ..Default::default()
                 };
                 let mut w = DsecWriter::create(&path, opts)?;

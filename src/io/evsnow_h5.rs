@@ -3,7 +3,8 @@
 //! FILE ROOT. Written with gzip so plain h5py reads them without plugins.
 
 use crate::events::{Events, SensorSize};
-use crate::io::dsec::h5util::{self, h5err, ColumnWriter, Compression, IntColumn, TempOutput};
+use crate::io::dsec::h5util::{self, h5err, IntColumn};
+use crate::io::dsec::h5write::{ColumnWriter, Compression, TempOutput};
 use crate::io::{EventSink, EventSource, IoError};
 use std::path::{Path, PathBuf};
 
@@ -161,7 +162,7 @@ impl EvsnowH5Writer {
     pub fn create(path: impl AsRef<Path>, with_label: bool) -> Result<Self, IoError> {
         let path = path.as_ref();
         let out = TempOutput::new(path)?;
-        let file = crate::io::dsec::h5util::create_file(out.tmp_path(), path)?;
+        let file = crate::io::dsec::h5write::create_file(out.tmp_path(), path)?;
         let comp = Compression::Deflate(4);
         let c = 16384;
         let label = if with_label {
@@ -227,12 +228,12 @@ impl EvsnowH5Writer {
 
     pub fn finish(mut self) -> Result<(), IoError> {
         let path = self.path.clone();
-        self.x.flush(&path)?;
-        self.y.flush(&path)?;
-        self.t.flush(&path)?;
-        self.p.flush(&path)?;
+        self.x.finish(&path)?;
+        self.y.finish(&path)?;
+        self.t.finish(&path)?;
+        self.p.finish(&path)?;
         if let Some(l) = self.label.as_mut() {
-            l.flush(&path)?;
+            l.finish(&path)?;
         }
         let EvsnowH5Writer {
             x,

@@ -17,6 +17,7 @@ pub use dispatch::{
     create_sink, open_bytes, open_events, read_all, Column, CsvHeader, CsvOptions, DecodeReport,
     Format, OpenOptions, TimeUnit,
 };
+pub use dsec::Compression;
 
 use crate::events::{Events, SensorSize};
 use std::path::{Path, PathBuf};

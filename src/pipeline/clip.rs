@@ -20,7 +20,7 @@ const BATCH: usize = 1 << 16;
 
 /// Blosc-zstd level of simulated clips written to scratch: the fastest level (a scratch
 /// file is read back a few times and deleted, and the simulator's events compress well).
-const SCRATCH_ZSTD_LEVEL: u8 = 1;
+const SCRATCH_COMPRESSION: crate::io::Compression = crate::io::Compression::Zstd(1);
 
 /// A snow clip, in its own sensor frame and source time.
 #[derive(Debug)]
@@ -78,7 +78,7 @@ impl ClipEvents {
         label: String,
     ) -> Result<Self, PipelineError> {
         let opts = DsecWriteOptions {
-            zstd_level: SCRATCH_ZSTD_LEVEL,
+            compression: SCRATCH_COMPRESSION,
             ..Default::default()
         };
         let mut w = DsecWriter::create(scratch, opts)?;

@@ -1,10 +1,10 @@
-//! Small HDF5 helpers shared by the DSEC and EVSnow codecs: error mapping, integer dtype
-//! dispatch with range-checked widening, filter checks.
+//! Small HDF5 helpers shared by the DSEC and EVSnow readers: error mapping, integer dtype
+//! dispatch with range-checked widening, filter checks. Writing lives in `h5write`.
 
 use crate::io::IoError;
 use hdf5::types::{IntSize, TypeDescriptor};
 use std::ops::Range;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Build an [`IoError::Hdf5`] naming the file and the object.
 pub(crate) fn h5err(path: &Path, object: &str, message: impl Into<String>) -> IoError {
@@ -336,19 +336,6 @@ pub(crate) fn link_exists(g: &hdf5::Group, object: &str) -> bool {
     !cur.is_empty()
 }
 
-/// Create an HDF5 file for writing (at a temporary path; `shown` is the path errors name).
-/// Two settings make the output the same on every HDF5 version and every run: the oldest
-/// file format (what h5py writes by default and what DSEC's own files use, readable by any
-/// HDF5 since 1.8), and no object times (otherwise each run's clock ends up in the object
-/// headers, and two identical runs write different bytes).
-pub(crate) fn create_file(tmp: &Path, shown: &Path) -> Result<hdf5::File, IoError> {
-    hdf5::File::with_options()
-        .with_fapl(|p| p.libver_earliest())
-        .with_fcpl(|p| p.obj_track_times(false))
-        .create(tmp)
-        .map_err(|e| h5err(shown, "/", format!("cannot create: {e}")))
-}
-
 /// Open an HDF5 file for reading, mapping failures (missing, truncated, not HDF5) to
 /// errors naming the file.
 pub(crate) fn open_file(path: &Path, chunk_cache_bytes: usize) -> Result<hdf5::File, IoError> {
@@ -583,143 +570,6 @@ pub(crate) fn read_time(
         _ => c.read_conv(path, r, "time + t_offset must fit in i64", |v| {
             i64::try_from(v + offset as i128).ok()
         }),
-    }
-}
-
-/// Compression of a dataset written by snowkey.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Compression {
-    /// Blosc (filter 32001) with zstd and byte shuffle at this level: DSEC's own filter.
-    BloscZstd(u8),
-    /// gzip at this level: readable by any HDF5 without plugins.
-    Deflate(u8),
-}
-
-/// A resizable, chunked 1-D dataset fed in pieces; writes whole chunks as they fill.
-pub(crate) struct ColumnWriter<T> {
-    ds: hdf5::Dataset,
-    buf: Vec<T>,
-    chunk: usize,
-    written: u64,
-    object: String,
-}
-
-impl<T: hdf5::H5Type + Copy> ColumnWriter<T> {
-    pub(crate) fn create(
-        path: &Path,
-        parent: &hdf5::Group,
-        name: &str,
-        object: &str,
-        chunk: usize,
-        comp: Compression,
-    ) -> Result<Self, IoError> {
-        let chunk = chunk.max(1);
-        let b = parent.new_dataset::<T>().chunk(chunk).shape(0..);
-        let b = match comp {
-            Compression::BloscZstd(level) => b.blosc_zstd(level, true),
-            Compression::Deflate(level) => b.deflate(level),
-        };
-        let ds = b
-            .create(name)
-            .map_err(|e| h5err(path, object, format!("cannot create: {e}")))?;
-        Ok(Self {
-            ds,
-            buf: Vec::with_capacity(chunk),
-            chunk,
-            written: 0,
-            object: object.to_string(),
-        })
-    }
-
-    /// Number of values pushed so far.
-    pub(crate) fn len(&self) -> u64 {
-        self.written + self.buf.len() as u64
-    }
-
-    pub(crate) fn extend(&mut self, path: &Path, v: &[T]) -> Result<(), IoError> {
-        let mut rest = v;
-        while !rest.is_empty() {
-            let take = (self.chunk - self.buf.len()).min(rest.len());
-            self.buf.extend_from_slice(&rest[..take]);
-            rest = &rest[take..];
-            if self.buf.len() == self.chunk {
-                self.flush(path)?;
-            }
-        }
-        Ok(())
-    }
-
-    pub(crate) fn push(&mut self, path: &Path, v: T) -> Result<(), IoError> {
-        self.buf.push(v);
-        if self.buf.len() == self.chunk {
-            self.flush(path)?;
-        }
-        Ok(())
-    }
-
-    /// Write the buffered values (also a partial chunk).
-    pub(crate) fn flush(&mut self, path: &Path) -> Result<(), IoError> {
-        if self.buf.is_empty() {
-            return Ok(());
-        }
-        let a = self.written as usize;
-        let b = a + self.buf.len();
-        self.ds
-            .resize(b)
-            .and_then(|()| self.ds.write_slice(&self.buf[..], a..b))
-            .map_err(|e| h5err(path, &self.object, format!("writing failed: {e}")))?;
-        self.written = b as u64;
-        self.buf.clear();
-        Ok(())
-    }
-}
-
-/// Output written under a temporary name in the target folder; [`TempOutput::persist`]
-/// renames it into place, dropping it deletes it.
-pub(crate) struct TempOutput {
-    tmp: tempfile::TempPath,
-    path: PathBuf,
-}
-
-impl TempOutput {
-    pub(crate) fn new(path: &Path) -> Result<Self, IoError> {
-        let dir = match path.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        let name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "out".into());
-        let tmp = tempfile::Builder::new()
-            .prefix(&format!(".{name}."))
-            .suffix(".partial")
-            .tempfile_in(&dir)
-            .map_err(|e| IoError::os(path, e))?
-            .into_temp_path();
-        Ok(Self {
-            tmp,
-            path: path.to_path_buf(),
-        })
-    }
-
-    /// The temporary path to write to.
-    pub(crate) fn tmp_path(&self) -> &Path {
-        &self.tmp
-    }
-
-    pub(crate) fn persist(self) -> Result<(), IoError> {
-        let path = self.path;
-        // tempfile creates 0600; outputs are ordinary files.
-        #[cfg(unix)]
-        {
-            use std::os::unix::fs::PermissionsExt;
-            let perm = std::fs::Permissions::from_mode(0o644);
-            std::fs::set_permissions(&self.tmp, perm).map_err(|e| IoError::os(&path, e))?;
-        }
-        self.tmp
-            .persist(&path)
-            .map_err(|e| IoError::os(&path, e.error))
     }
 }
 

@@ -5,12 +5,14 @@
 mod blosc;
 mod fastread;
 pub(crate) mod h5util;
+pub(crate) mod h5write;
 mod reader;
 mod rectify;
 pub mod report;
 mod sequence;
 mod writer;
 
+pub use h5write::Compression;
 pub(crate) use reader::check_fits;
 pub use reader::{grow_to_fit, DsecEventFile, DsecSource, DsecSummary, DSEC_SENSOR};
 pub use rectify::{read_rectify_map, rectify, write_rectify_map, RectifyMap};

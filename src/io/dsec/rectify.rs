@@ -1,7 +1,8 @@
 //! `rectify_map.h5`: DSEC's forward map from raw (distorted) sensor pixels to the
 //! rectified camRect0 frame, and applying it to events (spec/compositing.md §2).
 
-use super::h5util::{self, h5err, TempOutput};
+use super::h5util::{self, h5err};
+use super::h5write::TempOutput;
 use crate::events::{Events, SensorSize};
 use crate::io::IoError;
 use std::path::Path;
@@ -120,7 +121,7 @@ pub fn write_rectify_map(path: impl AsRef<Path>, m: &RectifyMap) -> Result<(), I
     }
     let out = TempOutput::new(path)?;
     {
-        let file = super::h5util::create_file(out.tmp_path(), path)?;
+        let file = super::h5write::create_file(out.tmp_path(), path)?;
         let flat: Vec<f32> = m.map.iter().flat_map(|c| c.iter().copied()).collect();
         file.new_dataset::<f32>()
             .shape((h, w, 2))

@@ -1,5 +1,6 @@
-//! Writing DSEC `events.h5` as a stream: resizable chunked Blosc-zstd datasets,
-//! `ms_to_idx` built incrementally, temp name renamed into place on `finish`.
+//! Writing DSEC `events.h5` as a stream: resizable chunked datasets (Blosc-zstd by
+//! default) whose chunks are compressed in parallel (`h5write::ColumnWriter`), `ms_to_idx`
+//! built incrementally, temp name renamed into place on `finish`.
 //!
 //! `ms_to_idx[ms]` is the first index with `t >= ms * 1000` (relative µs), and the table
 //! runs to `ceil(end / 1000)` inclusive, where `end` is the recording's end (exclusive:
@@ -7,7 +8,8 @@
 //! `EventSlicer` (which refuses a window whose `ceil(t1 / 1000)` is not an entry) serves
 //! every window up to the end; the entries past the last event equal the event count.
 
-use super::h5util::{h5err, ColumnWriter, Compression, TempOutput};
+use super::h5util::h5err;
+use super::h5write::{ColumnWriter, Compression, TempOutput};
 use super::reader::{MAX_MS_TO_IDX, MS_TO_IDX_SLACK};
 use crate::events::Events;
 use crate::io::{EventSink, IoError};
@@ -22,8 +24,8 @@ pub struct DsecWriteOptions {
     pub with_label: bool,
     /// Chunk length (elements) of the event datasets; DSEC uses 16384.
     pub chunk: usize,
-    /// Blosc zstd compression level (0..=9), with byte shuffle.
-    pub zstd_level: u8,
+    /// Compression of every dataset ([`Compression::DEFAULT`]: Blosc zstd, byte shuffle).
+    pub compression: Compression,
 }
 
 impl Default for DsecWriteOptions {
@@ -32,7 +34,7 @@ impl Default for DsecWriteOptions {
             t_offset: None,
             with_label: false,
             chunk: 16384,
-            zstd_level: 5,
+            compression: Compression::DEFAULT,
         }
     }
 }
@@ -52,6 +54,8 @@ pub struct DsecWriter {
     last_t: Option<i64>,
     /// Recording end (absolute µs, exclusive) set by [`DsecWriter::cover_until`].
     end: Option<i64>,
+    /// Relative times of the current batch (reused).
+    rel: Vec<u32>,
     file: hdf5::File,
     // Declared last: dropped after the HDF5 handles are closed.
     out: TempOutput,
@@ -61,15 +65,12 @@ impl DsecWriter {
     /// Start writing `path` (through a temporary file in the same folder).
     pub fn create(path: impl AsRef<Path>, opts: DsecWriteOptions) -> Result<Self, IoError> {
         let path = path.as_ref();
-        if opts.zstd_level > 9 {
-            return Err(IoError::format(path, "zstd level must be 0..=9"));
-        }
         let out = TempOutput::new(path)?;
-        let file = super::h5util::create_file(out.tmp_path(), path)?;
+        let file = super::h5write::create_file(out.tmp_path(), path)?;
         let g = file
             .create_group("events")
             .map_err(|e| h5err(path, "events", format!("cannot create: {e}")))?;
-        let comp = Compression::BloscZstd(opts.zstd_level);
+        let comp = opts.compression;
         let c = opts.chunk;
         let label = if opts.with_label {
             Some(ColumnWriter::create(
@@ -95,6 +96,7 @@ impl DsecWriter {
             t_offset: opts.t_offset,
             last_t: None,
             end: None,
+            rel: Vec::new(),
             file,
             out,
         })
@@ -118,7 +120,8 @@ impl DsecWriter {
         };
         let off = *self.t_offset.get_or_insert(first);
         let base = self.len();
-        let mut rel = Vec::with_capacity(ev.len());
+        let mut rel = std::mem::take(&mut self.rel);
+        rel.clear();
         for (i, &t) in ev.t.iter().enumerate() {
             let r = t - off;
             let Ok(r32) = u32::try_from(r) else {
@@ -140,6 +143,7 @@ impl DsecWriter {
         self.x.extend(&self.path, &ev.x)?;
         self.y.extend(&self.path, &ev.y)?;
         self.t.extend(&self.path, &rel)?;
+        self.rel = rel;
         self.p.extend(&self.path, &ev.p)?;
         if let (Some(l), Some(v)) = (self.label.as_mut(), labels) {
             l.extend(&self.path, v)?;
@@ -218,15 +222,15 @@ impl DsecWriter {
     /// Flush everything, write `t_offset`, close and rename into place.
     pub fn finish(mut self) -> Result<(), IoError> {
         let path = self.path.clone();
-        self.x.flush(&path)?;
-        self.y.flush(&path)?;
-        self.t.flush(&path)?;
-        self.p.flush(&path)?;
+        self.x.finish(&path)?;
+        self.y.finish(&path)?;
+        self.t.finish(&path)?;
+        self.p.finish(&path)?;
         if let Some(l) = self.label.as_mut() {
-            l.flush(&path)?;
+            l.finish(&path)?;
         }
         self.pad_ms_to_idx()?;
-        self.ms_to_idx.flush(&path)?;
+        self.ms_to_idx.finish(&path)?;
         let off = self.t_offset.unwrap_or(0);
         self.file
             .new_dataset::<i64>()
