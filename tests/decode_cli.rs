@@ -311,3 +311,52 @@ fn roi_and_time_shift() {
     assert!(got == exp);
     assert!(err.contains("outside the ROI dropped"), "{err}");
 }
+
+/// `--compression` sets the filter of an .h5 output (events unchanged); for a format
+/// without compression, and for a bad value, it is an error naming the file or the value
+/// that leaves no output.
+#[test]
+fn convert_compression_choice() {
+    let d = tempfile::tempdir().unwrap();
+    let want = expected_evt3();
+    let raw = fixture("evk3_gen41_evt3.raw");
+    let mut sizes = Vec::new();
+    for c in ["zstd:1", "zstd:5", "lz4", "none", "gzip:1"] {
+        let h5 = d.path().join(format!("{}.h5", c.replace(':', "_")));
+        let (ok, err) = convert(&[s(&raw), s(&h5), "--compression", c]);
+        assert!(ok, "{c}: {err}");
+        assert!(read(&h5) == want, "{c}: events differ");
+        let f = hdf5::File::open(&h5).unwrap();
+        let got = f.dataset("events/x").unwrap().filters();
+        let want_c: snowkey::io::Compression = c.parse().unwrap();
+        use hdf5::filters::{Blosc, BloscShuffle, Filter};
+        let want_f = match want_c {
+            snowkey::io::Compression::Zstd(l) => {
+                vec![Filter::Blosc(Blosc::ZStd, l, BloscShuffle::Byte)]
+            }
+            snowkey::io::Compression::Lz4(l) => {
+                vec![Filter::Blosc(Blosc::LZ4, l, BloscShuffle::Byte)]
+            }
+            snowkey::io::Compression::Deflate(l) => vec![Filter::Deflate(l)],
+            snowkey::io::Compression::None => vec![],
+        };
+        assert_eq!(got, want_f, "{c}");
+        sizes.push(std::fs::metadata(&h5).unwrap().len());
+    }
+    // Uncompressed is the largest; zstd:5 no larger than zstd:1.
+    assert!(sizes[3] > sizes[0] && sizes[3] > sizes[2], "{sizes:?}");
+    assert!(sizes[1] <= sizes[0], "{sizes:?}");
+    let csv = d.path().join("x.csv");
+    let (ok, err) = convert(&[s(&raw), s(&csv), "--compression", "lz4"]);
+    assert!(
+        !ok && err.contains("x.csv") && err.contains("HDF5"),
+        "{err}"
+    );
+    let h5 = d.path().join("bad.h5");
+    let (ok, err) = convert(&[s(&raw), s(&h5), "--compression", "zstd:10"]);
+    assert!(
+        !ok && err.contains("zstd:10") && err.contains("--compression"),
+        "{err}"
+    );
+    assert!(!csv.exists() && !h5.exists());
+}

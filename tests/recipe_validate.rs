@@ -281,3 +281,27 @@ fn unsafe_names_are_rejected() {
         .to_string();
     assert!(err.contains("not a plain name"), "{err}");
 }
+
+#[test]
+fn output_compression_is_checked_with_key_and_line() {
+    let good = demo_text().replace(
+        "layout = \"evsnow\"",
+        "layout = \"evsnow\"\ncompression = \"zstd:3\"",
+    );
+    let (ok, err) = validate_text(&good);
+    assert!(ok, "{err}");
+    for bad in ["zstd:12", "brotli", "lz4:x"] {
+        let t = demo_text().replace(
+            "layout = \"evsnow\"",
+            &format!("layout = \"evsnow\"\ncompression = \"{bad}\""),
+        );
+        let (ok, err) = validate_text(&t);
+        assert!(!ok, "{bad} accepted");
+        let line = line_of(&t, "compression = ");
+        assert!(
+            err.contains(&format!(":{line}:")) && err.contains("output.compression"),
+            "{bad}: {err}"
+        );
+        assert!(err.contains(bad), "{bad}: {err}");
+    }
+}

@@ -7,7 +7,7 @@ use snowkey::composite::{
 };
 use snowkey::events::{Events, Micros, SensorSize};
 use snowkey::io::dsec::{DsecEventFile, DsecWriteOptions, DsecWriter};
-use snowkey::io::{images, open_events, EventSource, OpenOptions};
+use snowkey::io::{images, open_events, Compression, EventSource, OpenOptions};
 use std::path::{Path, PathBuf};
 
 /// The arguments, boxed to keep the subcommand enum small.
@@ -80,6 +80,8 @@ pub struct CompositeArgs {
     /// Events per read batch (memory bound of the streaming merge).
     #[arg(long, default_value_t = 1 << 20)]
     pub batch: usize,
+    #[command(flatten)]
+    pub compression: super::CompressionArg,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -93,7 +95,8 @@ pub fn run(args: Args) -> Result<()> {
     let bg_dsec = dsec_span(&a.background)?;
     let bg_offset = bg_dsec.map(|(off, _)| off);
     let mut c = Compositor::new(&frame, &params, 0).context("cannot set up the compositor")?;
-    let mut w = OutWriter::new(&a.out, bg_offset);
+    let comp = a.compression.compression.unwrap_or_default();
+    let mut w = OutWriter::new(&a.out, bg_offset, comp);
     let look = params.presence().look_ahead().0;
     // The compositor decides a background event once it has seen the snow up to
     // t + w + m; read the snow that far ahead of the background.
@@ -281,14 +284,16 @@ fn write_matte(
 struct OutWriter {
     path: PathBuf,
     bg_offset: Option<i64>,
+    compression: Compression,
     w: Option<DsecWriter>,
 }
 
 impl OutWriter {
-    fn new(path: &Path, bg_offset: Option<i64>) -> Self {
+    fn new(path: &Path, bg_offset: Option<i64>, compression: Compression) -> Self {
         Self {
             path: path.to_path_buf(),
             bg_offset,
+            compression,
             w: None,
         }
     }
@@ -302,6 +307,7 @@ impl OutWriter {
             let opts = DsecWriteOptions {
                 t_offset,
                 with_label: true,
+                compression: self.compression,
                 ..Default::default()
             };
             self.w = Some(DsecWriter::create(&self.path, opts)?);

@@ -2,7 +2,8 @@
 
 use anyhow::bail;
 use snowkey::io::{
-    create_sink, open_events, CsvHeader, CsvOptions, DecodeReport, Format, OpenOptions, TimeUnit,
+    create_sink_with, open_events, CsvHeader, CsvOptions, DecodeReport, Format, OpenOptions,
+    TimeUnit,
 };
 use snowkey::{Events, SensorSize};
 use std::path::PathBuf;
@@ -106,6 +107,8 @@ pub struct Args {
     pub roi: Option<Roi>,
     #[command(flatten)]
     pub read: ReadArgs,
+    #[command(flatten)]
+    pub compression: super::CompressionArg,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -215,7 +218,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         ),
         (None, None) => SensorSize::new(u16::MAX, u16::MAX),
     };
-    let mut sink = create_sink(&a.output, Some(to), out_size)?;
+    let mut sink = create_sink_with(&a.output, Some(to), out_size, a.compression.compression)?;
     let (mut n_in, mut n_out, mut roi_dropped) = (0u64, 0u64, 0u64);
     let mut shift: Option<i64> = None;
     while let Some(mut b) = src.next_batch(1 << 20)? {

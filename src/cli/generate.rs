@@ -46,6 +46,9 @@ pub struct Args {
     /// Do not compute stats/ at the end.
     #[arg(long)]
     pub no_stats: bool,
+    /// Overrides the recipe's `[output] compression`.
+    #[command(flatten)]
+    pub compression: super::CompressionArg,
 }
 
 fn default_jobs() -> usize {
@@ -155,7 +158,10 @@ impl Drawer {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let r = recipe::load(&args.recipe)?;
+    let mut r = recipe::load(&args.recipe)?;
+    if let Some(c) = args.compression.compression {
+        r.compression = Some(c);
+    }
     let out = args
         .out
         .clone()

@@ -51,6 +51,20 @@ pub enum Command {
     Generate(generate::Args),
 }
 
+/// `--compression`, shared by every command that writes events.
+#[derive(Debug, Clone, Copy, clap::Args)]
+pub struct CompressionArg {
+    /// Compression of HDF5 event outputs: zstd[:LEVEL], lz4[:LEVEL], gzip[:LEVEL] or none
+    /// (LEVEL: Blosc clevel 1..=9, as hdf5plugin.Blosc takes it). Default: zstd:1 for the
+    /// DSEC layout, gzip:4 for EVSnow files (docs/performance.md has the table).
+    #[arg(long, value_parser = parse_compression)]
+    pub compression: Option<snowkey::io::Compression>,
+}
+
+fn parse_compression(s: &str) -> Result<snowkey::io::Compression, String> {
+    s.parse()
+}
+
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Inspect(a) => inspect::run(a),

@@ -5,7 +5,7 @@
 use anyhow::{bail, Context};
 use clap::{Args as ClapArgs, Subcommand};
 use snowkey::io::dsec::{DsecWriteOptions, DsecWriter};
-use snowkey::io::{create_sink, EventSink, Format};
+use snowkey::io::{create_sink_with, EventSink, Format};
 use snowkey::simulate::snow::{expected_occlusion, Light, Physics, Preset};
 use snowkey::simulate::{simulate_snow, CameraParams, SimError, SnowParams, SnowSummary};
 use snowkey::{Events, Micros, SensorSize};
@@ -85,6 +85,8 @@ pub struct SnowArgs {
     /// Output format instead of the extension: evt3, dsec-h5 (or evt2, dat, csv, npy, npz).
     #[arg(long)]
     pub format: Option<Format>,
+    #[command(flatten)]
+    pub compression: super::CompressionArg,
     #[arg(long, default_value_t = 1280)]
     pub width: u16,
     #[arg(long, default_value_t = 720)]
@@ -333,20 +335,26 @@ fn out_format(path: &Path, forced: Option<Format>) -> anyhow::Result<Format> {
     Ok(f)
 }
 
-fn open_sink(path: &Path, format: Format, p: &SnowParams) -> anyhow::Result<Box<dyn EventSink>> {
+fn open_sink(
+    path: &Path,
+    format: Format,
+    p: &SnowParams,
+    compression: Option<snowkey::io::Compression>,
+) -> anyhow::Result<Box<dyn EventSink>> {
     Ok(match format {
         // DSEC layout with `t_offset` = the recording's start, so times stay absolute;
         // `ms_to_idx` covers the whole recording (events lie in `(start, start + duration]`).
         Format::DsecH5 => {
             let opts = DsecWriteOptions {
                 t_offset: Some(p.start.0),
+                compression: compression.unwrap_or_default(),
                 ..DsecWriteOptions::default()
             };
             let mut w = DsecWriter::create(path, opts)?;
             w.cover_until(p.start.0.saturating_add(p.duration.0).saturating_add(1));
             Box::new(w)
         }
-        f => create_sink(path, Some(f), p.size)?,
+        f => create_sink_with(path, Some(f), p.size, compression)?,
     })
 }
 
@@ -424,7 +432,7 @@ fn run_snow(args: SnowArgs) -> anyhow::Result<()> {
         );
     }
     let format = out_format(&args.out, args.format)?;
-    let mut sink = open_sink(&args.out, format, &params)?;
+    let mut sink = open_sink(&args.out, format, &params, args.compression.compression)?;
     let mut progress = Progress::new(&params);
     let clock = Instant::now();
     let mut written = 0u64;

@@ -57,6 +57,8 @@ pub struct SceneArgs {
     pub force: bool,
     #[command(flatten)]
     pub camera: CameraArgs,
+    #[command(flatten)]
+    pub compression: crate::cli::CompressionArg,
 }
 
 impl SceneArgs {
@@ -75,6 +77,7 @@ impl SceneArgs {
             camera_height_m: self.camera_height_m,
             pitch_deg: self.pitch_deg,
             camera: self.camera.params(),
+            compression: self.compression.compression.unwrap_or_default(),
         }
     }
 }

@@ -17,6 +17,7 @@ use crate::calib::Camera;
 use crate::events::{Events, Micros, SensorSize};
 use crate::io::dsec::{write_rectify_map, DsecWriteOptions, DsecWriter, RectifyMap};
 use crate::io::evsnow_h5::EvsnowH5Reader;
+use crate::io::Compression;
 use nalgebra::Matrix4;
 use std::path::{Path, PathBuf};
 
@@ -160,11 +161,16 @@ pub fn identity_cam_to_cam(rect0: &Camera, q: Option<&Matrix4<f64>>) -> String {
 /// samples' parts, in [`order`]; one part in memory at a time. `t_offset` is the first
 /// window's start; `ms_to_idx` runs to the latest window end, so DSEC's slicer serves every
 /// sample window. Returns the number of events written.
-pub fn write_events(path: &Path, samples: &[SeqSample]) -> Result<u64, DatasetError> {
+pub fn write_events(
+    path: &Path,
+    samples: &[SeqSample],
+    compression: Compression,
+) -> Result<u64, DatasetError> {
     let windows: Vec<_> = samples.iter().map(|s| s.window).collect();
     let opts = DsecWriteOptions {
         t_offset: Some(windows.first().map_or(0, |w| w.0 .0)),
         with_label: true,
+        compression,
         ..Default::default()
     };
     let mut w = DsecWriter::create(path, opts)?;

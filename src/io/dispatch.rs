@@ -355,6 +355,18 @@ pub fn create_sink(
     to: Option<Format>,
     size: SensorSize,
 ) -> Result<Box<dyn EventSink>, IoError> {
+    create_sink_with(path, to, size, None)
+}
+
+/// [`create_sink`] with the compression of an HDF5 output (`None`: the format's default,
+/// [`Compression::DEFAULT`] for the DSEC layout, gzip for EVSnow files); a compression for
+/// any other format is an error naming the file.
+pub fn create_sink_with(
+    path: &Path,
+    to: Option<Format>,
+    size: SensorSize,
+    compression: Option<super::Compression>,
+) -> Result<Box<dyn EventSink>, IoError> {
     let format = match to.or_else(|| Format::from_extension(path)) {
         Some(f) => f,
         None => {
@@ -365,6 +377,18 @@ pub fn create_sink(
             ))
         }
     };
+    if let (Some(c), false) = (
+        compression,
+        matches!(format, Format::DsecH5 | Format::EvsnowH5),
+    ) {
+        return Err(IoError::format(
+            path,
+            format!(
+                "--compression {c} applies to HDF5 outputs (DSEC or EVSnow .h5), not to {}",
+                format.describe()
+            ),
+        ));
+    }
     Ok(match format {
         Format::Evt3 => Box::new(prophesee::RawSink::create(path, size, true)?),
         Format::Evt2 => Box::new(prophesee::RawSink::create(path, size, false)?),
@@ -374,9 +398,16 @@ pub fn create_sink(
         Format::Npz => Box::new(npy::NpzSink::create(path)?),
         Format::DsecH5 => Box::new(super::dsec::DsecWriter::create(
             path,
-            super::dsec::DsecWriteOptions::default(),
+            super::dsec::DsecWriteOptions {
+                compression: compression.unwrap_or_default(),
+                ..Default::default()
+            },
         )?),
-        Format::EvsnowH5 => Box::new(super::evsnow_h5::EvsnowH5Writer::create(path, false)?),
+        Format::EvsnowH5 => Box::new(super::evsnow_h5::EvsnowH5Writer::create_with(
+            path,
+            false,
+            compression.unwrap_or(super::evsnow_h5::EVSNOW_COMPRESSION),
+        )?),
         Format::MetavisionH5 => {
             return Err(IoError::Unsupported {
                 path: path.to_path_buf(),

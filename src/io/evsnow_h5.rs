@@ -144,6 +144,10 @@ impl EventSource for EvsnowH5Reader {
     }
 }
 
+/// Compression of EVSnow files unless asked otherwise: gzip, which EVSnow's loader (h5py
+/// without plugins) reads.
+pub const EVSNOW_COMPRESSION: Compression = Compression::Deflate(4);
+
 /// Streaming writer of an EVSnow sample file; dropped without `finish`, it leaves nothing.
 pub struct EvsnowH5Writer {
     path: PathBuf,
@@ -160,10 +164,18 @@ pub struct EvsnowH5Writer {
 impl EvsnowH5Writer {
     /// Start writing `path`; `with_label` adds the `label` dataset.
     pub fn create(path: impl AsRef<Path>, with_label: bool) -> Result<Self, IoError> {
+        Self::create_with(path, with_label, EVSNOW_COMPRESSION)
+    }
+
+    /// [`EvsnowH5Writer::create`] with another compression than gzip.
+    pub fn create_with(
+        path: impl AsRef<Path>,
+        with_label: bool,
+        comp: Compression,
+    ) -> Result<Self, IoError> {
         let path = path.as_ref();
         let out = TempOutput::new(path)?;
         let file = crate::io::dsec::h5write::create_file(out.tmp_path(), path)?;
-        let comp = Compression::Deflate(4);
         let c = 16384;
         let label = if with_label {
             Some(ColumnWriter::create(
@@ -268,7 +280,17 @@ pub fn write_evsnow_h5(
     ev: &Events,
     labels: Option<&[u8]>,
 ) -> Result<(), IoError> {
-    let mut w = EvsnowH5Writer::create(path, labels.is_some())?;
+    write_evsnow_h5_with(path, ev, labels, EVSNOW_COMPRESSION)
+}
+
+/// [`write_evsnow_h5`] with another compression than gzip.
+pub fn write_evsnow_h5_with(
+    path: impl AsRef<Path>,
+    ev: &Events,
+    labels: Option<&[u8]>,
+    comp: Compression,
+) -> Result<(), IoError> {
+    let mut w = EvsnowH5Writer::create_with(path, labels.is_some(), comp)?;
     w.write(ev, labels)?;
     w.finish()
 }

@@ -14,8 +14,8 @@ pub mod npz;
 pub mod prophesee;
 
 pub use dispatch::{
-    create_sink, open_bytes, open_events, read_all, Column, CsvHeader, CsvOptions, DecodeReport,
-    Format, OpenOptions, TimeUnit,
+    create_sink, create_sink_with, open_bytes, open_events, read_all, Column, CsvHeader,
+    CsvOptions, DecodeReport, Format, OpenOptions, TimeUnit,
 };
 pub use dsec::Compression;
 

@@ -285,7 +285,14 @@ impl SampleJob<'_> {
         images::write_grey8_raw(&st.path(&n.mask)?, r.gt.width, r.gt.height, &r.mask)?;
         images::write_rgb8(&st.path(&n.haze)?, &r.hazy)?;
         images::write_exr_z(&st.path(&n.depth)?, r.gt.width, r.gt.height, &r.depth)?;
-        crate::io::evsnow_h5::write_evsnow_h5(&st.path(&n.events)?, &r.events, Some(&r.labels))?;
+        let comp = self.recipe().compression;
+        let comp = comp.unwrap_or(crate::io::evsnow_h5::EVSNOW_COMPRESSION);
+        crate::io::evsnow_h5::write_evsnow_h5_with(
+            &st.path(&n.events)?,
+            &r.events,
+            Some(&r.labels),
+            comp,
+        )?;
         if let (Some(v), Some(vox)) = (&n.voxel, vox) {
             let size = r.size();
             let vp = st.path(v)?;

@@ -149,7 +149,8 @@ fn build(
         }
     };
     mkdir(dsec::EVENTS)?;
-    let events = dsec::write_events(&dir.join(dsec::EVENTS), &samples)?;
+    let comp = sources.recipe.compression.unwrap_or_default();
+    let events = dsec::write_events(&dir.join(dsec::EVENTS), &samples, comp)?;
     let bg = sources.background(&seq.background)?;
     dsec::write_identity_rectify_map(&dir.join(dsec::RECTIFY_MAP), bg.rectify.size)?;
     write_file_atomic(

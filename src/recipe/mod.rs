@@ -9,6 +9,7 @@
 pub mod dist;
 pub mod inputs;
 pub mod lighting;
+mod output;
 pub mod raw;
 mod resolve;
 pub mod seed;
@@ -77,6 +78,8 @@ pub struct Recipe {
     pub params: Params,
     pub composite: CompositeCfg,
     pub layout: Layout,
+    /// `[output] compression` of the event files; `None`: the layout's default.
+    pub compression: Option<crate::io::Compression>,
     pub depth: DepthCfg,
     /// How each background's lighting is chosen (`[lighting] mode`, `[background.lighting]`).
     pub lighting: LightingCfg,

@@ -210,6 +210,8 @@ pub struct RawComposite {
 pub struct RawOutput {
     /// "evsnow" (default) or "dsec".
     pub layout: Option<S<String>>,
+    /// "zstd[:LEVEL]", "lz4[:LEVEL]", "gzip[:LEVEL]" or "none" (`recipe::output`).
+    pub compression: Option<S<String>>,
 }
 
 #[derive(Debug, Deserialize)]

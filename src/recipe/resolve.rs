@@ -146,6 +146,7 @@ impl Cx<'_> {
             lighting,
             composite: self.composite(&raw.composite)?,
             layout: self.layout(&raw.output)?,
+            compression: self.compression(&raw.output)?,
             depth: self.depth(raw.depth.as_ref(), &raw.background)?,
             report_bands: self.report_bands(raw.report.as_ref())?,
         })

@@ -70,6 +70,12 @@ impl fmt::Display for Compression {
     }
 }
 
+impl serde::Serialize for Compression {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
 impl FromStr for Compression {
     type Err = String;
 

@@ -91,6 +91,9 @@ pub struct SceneConfig {
     pub pitch_deg: f64,
     /// The event-camera model (thresholds, noise, refractory period).
     pub camera: CameraParams,
+    /// Compression of events.h5 (`--compression`); not part of the scene description.
+    #[serde(skip)]
+    pub compression: crate::io::Compression,
 }
 
 impl Default for SceneConfig {
@@ -109,6 +112,7 @@ impl Default for SceneConfig {
             camera_height_m: 1.35,
             pitch_deg: 1.5,
             camera: CameraParams::default(),
+            compression: crate::io::Compression::DEFAULT,
         }
     }
 }
@@ -376,6 +380,7 @@ fn write_events(
     )?;
     let opts = DsecWriteOptions {
         t_offset: Some(setup.timeline.t0.0),
+        compression: setup.config.compression,
         ..DsecWriteOptions::default()
     };
     let mut out = DsecWriter::create(path, opts)?;
