@@ -219,36 +219,69 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         (None, None) => SensorSize::new(u16::MAX, u16::MAX),
     };
     let mut sink = create_sink_with(&a.output, Some(to), out_size, a.compression.compression)?;
+    let (time_shift, roi) = (a.time_shift, a.roi);
     let (mut n_in, mut n_out, mut roi_dropped) = (0u64, 0u64, 0u64);
     let mut shift: Option<i64> = None;
-    while let Some(mut b) = src.next_batch(1 << 20)? {
-        n_in += b.len() as u64;
-        if a.time_shift == TimeShift::First && !b.is_empty() {
-            let s = *shift.get_or_insert(b.t[0]);
-            for t in &mut b.t {
-                *t -= s;
-            }
-        }
-        if let Some(r) = a.roi {
-            roi_dropped += apply_roi(&mut b, r);
-        }
-        n_out += b.len() as u64;
-        if !b.is_empty() {
-            if let Err(e) = sink.write(&b) {
-                let back = src.report().backwards;
-                if back > 0 && !a.read.clamp_backwards {
-                    return Err(anyhow::Error::new(e).context(format!(
-                        "{}: the input has {back} backward time step(s) so far (kept as decoded, \
-                         as openeb does); pass --clamp-backwards to repair them",
-                        a.input.display()
-                    )));
+    // A reader thread decodes (and shifts / crops) while this thread writes: batches go
+    // through a bounded channel and their buffers come back for reuse.
+    let (full_tx, full_rx) = std::sync::mpsc::sync_channel::<Events>(2);
+    let (free_tx, free_rx) = std::sync::mpsc::channel::<Events>();
+    let (src_r, counts, shift_r) = (
+        &mut src,
+        (&mut n_in, &mut n_out, &mut roi_dropped),
+        &mut shift,
+    );
+    let write_result = std::thread::scope(|s| {
+        let reader = s.spawn(move || -> Result<(), snowkey::io::IoError> {
+            let (src, shift) = (src_r, shift_r);
+            let (n_in, n_out, roi_dropped) = counts;
+            loop {
+                let mut b = free_rx.try_recv().unwrap_or_default();
+                if !src.next_batch_into(1 << 20, &mut b)? {
+                    return Ok(());
                 }
-                return Err(
-                    anyhow::Error::new(e).context(format!("converting {}", a.input.display()))
-                );
+                *n_in += b.len() as u64;
+                if time_shift == TimeShift::First && !b.is_empty() {
+                    let s = *shift.get_or_insert(b.t[0]);
+                    for t in &mut b.t {
+                        *t -= s;
+                    }
+                }
+                if let Some(r) = roi {
+                    *roi_dropped += apply_roi(&mut b, r);
+                }
+                *n_out += b.len() as u64;
+                if !b.is_empty() && full_tx.send(b).is_err() {
+                    // The writer stopped (its error is reported).
+                    return Ok(());
+                }
             }
+        });
+        let mut write_err = None;
+        for b in full_rx.iter() {
+            if let Err(e) = sink.write(&b) {
+                write_err = Some(e);
+                break;
+            }
+            let _ = free_tx.send(b);
         }
+        drop(full_rx);
+        let read = reader.join().expect("the reader thread panicked");
+        (read, write_err)
+    });
+    let (read, write_err) = write_result;
+    if let Some(e) = write_err {
+        let back = src.report().backwards;
+        if back > 0 && !a.read.clamp_backwards {
+            return Err(anyhow::Error::new(e).context(format!(
+                "{}: the input has {back} backward time step(s) so far (kept as decoded, \
+                 as openeb does); pass --clamp-backwards to repair them",
+                a.input.display()
+            )));
+        }
+        return Err(anyhow::Error::new(e).context(format!("converting {}", a.input.display())));
     }
+    read?;
     sink.finish()?;
     let report = src.report();
     let size_txt = in_size.map_or("no geometry".to_string(), |s| s.to_string());

@@ -432,6 +432,9 @@ impl EventSource for WithNotes {
     fn next_batch(&mut self, max: usize) -> Result<Option<Events>, IoError> {
         self.inner.next_batch(max)
     }
+    fn next_batch_into(&mut self, max: usize, out: &mut Events) -> Result<bool, IoError> {
+        self.inner.next_batch_into(max, out)
+    }
     fn dropped(&self) -> u64 {
         self.inner.dropped()
     }

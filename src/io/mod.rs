@@ -77,6 +77,22 @@ pub trait EventSource: Send {
     fn sensor_size(&self) -> Option<SensorSize>;
     /// Next batch of at most `max` events, `Ok(None)` at the end of the stream.
     fn next_batch(&mut self, max: usize) -> Result<Option<Events>, IoError>;
+    /// [`EventSource::next_batch`] into `out` (replacing its events), `Ok(false)` at the
+    /// end. Sources that decode into buffers of their own swap them with `out`'s, so a
+    /// caller that keeps passing the same `out` reuses two sets of pages instead of
+    /// allocating (and faulting in) fresh ones per batch.
+    fn next_batch_into(&mut self, max: usize, out: &mut Events) -> Result<bool, IoError> {
+        match self.next_batch(max)? {
+            Some(b) => {
+                *out = b;
+                Ok(true)
+            }
+            None => {
+                out.clear();
+                Ok(false)
+            }
+        }
+    }
     /// Events dropped by documented, counted repairs so far (e.g. outside the geometry).
     fn dropped(&self) -> u64 {
         0

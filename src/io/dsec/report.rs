@@ -107,7 +107,8 @@ impl InspectReport {
 /// source declares, if any.
 pub fn summarize_source(src: &mut dyn EventSource) -> Result<DsecSummary, IoError> {
     let mut s = DsecSummary::default();
-    while let Some(b) = src.next_batch(1 << 20)? {
+    let mut b = crate::events::Events::new();
+    while src.next_batch_into(1 << 20, &mut b)? {
         s.add(&b);
     }
     Ok(s)

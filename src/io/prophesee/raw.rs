@@ -148,6 +148,35 @@ impl<D: WordDecoder> EventSource for BlockReader<D> {
         }
     }
 
+    fn next_batch_into(&mut self, max: usize, out: &mut Events) -> Result<bool, IoError> {
+        let max = max.max(1);
+        loop {
+            let left = self.pending.len() - self.cursor;
+            if left > 0 {
+                if self.cursor == 0 && left <= max {
+                    // Ping-pong: `out`'s old buffers are decoded into next.
+                    std::mem::swap(out, &mut self.pending);
+                    self.pending.clear();
+                    return Ok(true);
+                }
+                let end = self.cursor + left.min(max);
+                out.clear();
+                let r = self.cursor..end;
+                out.x.extend_from_slice(&self.pending.x[r.clone()]);
+                out.y.extend_from_slice(&self.pending.y[r.clone()]);
+                out.t.extend_from_slice(&self.pending.t[r.clone()]);
+                out.p.extend_from_slice(&self.pending.p[r]);
+                self.cursor = end;
+                return Ok(true);
+            }
+            if self.eof {
+                out.clear();
+                return Ok(false);
+            }
+            self.decode_next_block()?;
+        }
+    }
+
     fn dropped(&self) -> u64 {
         self.decoder.report().dropped_outside + self.decoder.report().dropped_invalid
     }
