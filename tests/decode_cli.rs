@@ -360,3 +360,36 @@ fn convert_compression_choice() {
     );
     assert!(!csv.exists() && !h5.exists());
 }
+
+/// Disk full while writing (a 1 MB tmpfs for a 2 MB output; needs root): one error naming the output file and
+/// the cause, exit status 1, and nothing left in the folder.
+#[test]
+fn disk_full_is_reported_once_and_leaves_nothing() {
+    let d = tempfile::tempdir().unwrap();
+    let full = d.path().join("full");
+    std::fs::create_dir(&full).unwrap();
+    let mounted = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=1m", "tmpfs"])
+        .arg(&full)
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !mounted {
+        eprintln!("SKIPPED disk_full_is_reported_once_and_leaves_nothing: cannot mount a tmpfs (not root?)");
+        return;
+    }
+    let out = full.join("out.h5");
+    let raw = fixture("evk3_gen41_evt3.raw");
+    let (ok, err) = convert(&[s(&raw), s(&out), "--compression", "none"]);
+    let left: Vec<_> = std::fs::read_dir(&full)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    let _ = std::process::Command::new("umount").arg(&full).status();
+    assert!(!ok, "{err}");
+    assert!(
+        err.contains("out.h5") && err.contains("No space left"),
+        "{err}"
+    );
+    assert_eq!(err.matches("error:").count(), 1, "{err}");
+    assert!(left.is_empty(), "left behind: {left:?}");
+}

@@ -147,7 +147,7 @@ def write_events(
     """Write events to ``path``. ``layout``: ``"dsec"`` (events.h5 with ``ms_to_idx``,
     compressed as ``compression`` says: ``"zstd[:LEVEL]"``, ``"lz4[:LEVEL]"``,
     ``"gzip[:LEVEL]"``, ``"none"``, or an int (the zstd level); None: the CLI's default,
-    ``zstd:1``), ``"evsnow"`` (per-sample h5), or a CLI format
+    ``zstd:2``), ``"evsnow"`` (per-sample h5), or a CLI format
     name (``evt3``, ``evt2``, ``dat``, ``csv``, ``npy``, ``npz``); None: from the
     extension. A ``label`` field is written where the layout has one (dsec, evsnow)."""
     names = getattr(getattr(events, "dtype", None), "names", None) or ()

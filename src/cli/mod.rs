@@ -55,7 +55,7 @@ pub enum Command {
 #[derive(Debug, Clone, Copy, clap::Args)]
 pub struct CompressionArg {
     /// Compression of HDF5 event outputs: zstd[:LEVEL], lz4[:LEVEL], gzip[:LEVEL] or none
-    /// (LEVEL: Blosc clevel 1..=9, as hdf5plugin.Blosc takes it). Default: zstd:1 for the
+    /// (LEVEL: Blosc clevel 1..=9, as hdf5plugin.Blosc takes it). Default: zstd:2 for the
     /// DSEC layout, gzip:4 for EVSnow files (docs/performance.md has the table).
     #[arg(long, value_parser = parse_compression)]
     pub compression: Option<snowkey::io::Compression>,

@@ -35,7 +35,7 @@ pub enum Compression {
 impl Compression {
     /// The default of every command that writes events: see `docs/performance.md`
     /// ("Compression of event files") for the table it was chosen from.
-    pub const DEFAULT: Compression = Compression::Zstd(1);
+    pub const DEFAULT: Compression = Compression::Zstd(2);
 
     /// The accepted spellings, for error messages.
     pub const SYNTAX: &'static str =
@@ -79,7 +79,7 @@ impl serde::Serialize for Compression {
 impl FromStr for Compression {
     type Err = String;
 
-    /// `zstd`, `zstd:3`, `lz4`, `lz4:9`, `gzip:4`, `none` (levels default to 1 for zstd,
+    /// `zstd`, `zstd:3`, `lz4`, `lz4:9`, `gzip:4`, `none` (levels default to 2 for zstd,
     /// 5 for lz4 and 4 for gzip).
     fn from_str(s: &str) -> Result<Self, String> {
         let s = s.trim();
@@ -94,7 +94,7 @@ impl FromStr for Compression {
             None => (s, None),
         };
         let c = match name.to_ascii_lowercase().as_str() {
-            "zstd" => Compression::Zstd(level.unwrap_or(1)),
+            "zstd" => Compression::Zstd(level.unwrap_or(2)),
             "lz4" => Compression::Lz4(level.unwrap_or(5)),
             "gzip" | "deflate" => Compression::Deflate(level.unwrap_or(4)),
             "none" if level.is_none() => Compression::None,
@@ -407,7 +407,7 @@ mod tests {
     #[test]
     fn parses_and_prints_compression() {
         for (s, c) in [
-            ("zstd", Compression::Zstd(1)),
+            ("zstd", Compression::Zstd(2)),
             ("zstd:5", Compression::Zstd(5)),
             ("ZSTD : 9", Compression::Zstd(9)),
             ("lz4", Compression::Lz4(5)),
