@@ -9,6 +9,7 @@
 mod report;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use snowkey::io::dsec::{DsecEventFile, DsecWriteOptions, DsecWriter};
+use snowkey::io::Compression;
 use snowkey::{Events, Micros};
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -101,20 +102,30 @@ fn writes(c: &mut Criterion) {
     let mut g = c.benchmark_group("dsec_write");
     g.sample_size(10);
     g.throughput(Throughput::Elements(n));
-    g.bench_function("1e6_events_zstd5", |b| {
-        b.iter(|| {
-            let p = dir.path().join("w.h5");
-            let opts = DsecWriteOptions {
-                t_offset: Some(T_OFFSET),
-                ..Default::default()
-            };
-            let mut w = DsecWriter::create(&p, opts).unwrap();
-            for ev in &batches {
-                w.write(ev, None).unwrap();
-            }
-            w.finish().unwrap();
-        })
-    });
+    // The default (zstd:2), DSEC's old default (zstd:5) and lz4: chunks compressed in
+    // parallel on the rayon pool (h5write::ColumnWriter).
+    for comp in [
+        Compression::DEFAULT,
+        Compression::Zstd(5),
+        Compression::Lz4(5),
+    ] {
+        let name = format!("1e6_events_{}", comp.to_string().replace(':', ""));
+        g.bench_function(&name, |b| {
+            b.iter(|| {
+                let p = dir.path().join("w.h5");
+                let opts = DsecWriteOptions {
+                    t_offset: Some(T_OFFSET),
+                    compression: comp,
+                    ..Default::default()
+                };
+                let mut w = DsecWriter::create(&p, opts).unwrap();
+                for ev in &batches {
+                    w.write(ev, None).unwrap();
+                }
+                w.finish().unwrap();
+            })
+        });
+    }
     g.finish();
 }
 
