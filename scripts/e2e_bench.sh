@@ -91,9 +91,9 @@ blosc = hdf5plugin.Blosc(cname="zstd", clevel=5, shuffle=hdf5plugin.Blosc.SHUFFL
 with h5py.File(sys.argv[3], "w") as f:
     g = f.create_group("events")
     for name, v in [("x", x), ("y", y), ("t", rel), ("p", p), ("label", l)]:
-        g.create_dataset(name, data=v, chunks=(16384,), **blosc)
+        g.create_dataset(name, data=v, chunks=(16384,), maxshape=(None,), **blosc)
     ms = np.searchsorted(rel, np.arange(0, int(rel[-1]) // 1000 + 2) * 1000)
-    f.create_dataset("ms_to_idx", data=ms.astype(np.uint64), chunks=(4096,), **blosc)
+    f.create_dataset("ms_to_idx", data=ms.astype(np.uint64), chunks=(4096,), maxshape=(None,), **blosc)
     f.create_dataset("t_offset", data=np.int64(t0))
 print(x.size)
 PYEOF

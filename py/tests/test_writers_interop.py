@@ -254,3 +254,36 @@ def test_npy_npz_and_csv_writers_read_by_numpy_and_csv(tmp_path):
     assert rows[0] == ["t", "x", "y", "p"]
     body = np.array(rows[1:], dtype=np.int64)
     assert_events({"t": body[:, 0], "x": body[:, 1], "y": body[:, 2], "p": body[:, 3]}, ev, what="csv")
+
+
+def test_hdf5_compression_choices_read_by_h5py_and_hdf5plugin(tmp_path, fixtures):
+    """Every --compression of an .h5 output (chunks compressed by snowkey and written with
+    H5Dwrite_chunk) reads with h5py + hdf5plugin as the same events, and the file records
+    the standard filter: Blosc 32001 with hdf5-blosc's cd_values (clevel, shuffle, codec:
+    zstd 5, lz4 1), gzip (filter 1), or none."""
+    import h5py
+    import hdf5plugin  # noqa: F401  (registers the Blosc filter)
+
+    raw = fixtures / "prophesee" / "evk3_gen41_evt3.raw"
+    ref = None
+    for c, want in [("none", None), ("zstd:2", (32001, 2, 5)), ("zstd:5", (32001, 5, 5)),
+                    ("lz4", (32001, 5, 1)), ("gzip:4", (1, 4, None))]:
+        out = tmp_path / f"{c.replace(':', '_')}.h5"
+        run_snowkey("convert", str(raw), str(out), "--compression", c)
+        with h5py.File(out, "r") as f:
+            cols = {k: f["events/" + k][:] for k in "xytp"}
+            dcpl = f["events/t"].id.get_create_plist()
+            if want is None:
+                assert dcpl.get_nfilters() == 0
+            else:
+                fid, _, cd, _ = dcpl.get_filter(0)
+                assert fid == want[0]
+                if fid == 32001:
+                    assert cd[2] == 4 and cd[3] == 4 * 16384  # typesize, chunk bytes
+                    assert (cd[4], cd[5], cd[6]) == (want[1], 1, want[2])
+                else:
+                    assert cd[0] == want[1]
+        if ref is None:
+            ref = cols
+        for k in "xytp":
+            np.testing.assert_array_equal(cols[k], ref[k], err_msg=f"{c}: {k}")
