@@ -50,28 +50,24 @@ import h5py, hdf5plugin, numba, numpy as np
 
 @numba.njit(cache=True)
 def composite(bx, by, bt, bp, sx, sy, st, sp, w, m, width, height):
-    # Per-pixel last snow time; a background event is occluded when a snow event hit its
-    # pixel within [t - w, t + m]; the kept background and all snow are merged by time.
+    # A background event is occluded when a snow event hit its pixel within [t - w, t + m]:
+    # `latest[pix]` is the latest snow time <= t + m (pointer q runs ahead), so the test is
+    # latest >= t - w. The kept background and all snow are merged by time, labelled.
     n = bt.size + st.size
     ox = np.empty(n, np.uint16); oy = np.empty(n, np.uint16)
     ot = np.empty(n, np.int64); op = np.empty(n, np.uint8); ol = np.empty(n, np.uint8)
-    last = np.full(width * height, -(1 << 60), np.int64)
-    i = j = k = 0
+    latest = np.full(width * height, -(1 << 60), np.int64)
+    i = j = k = q = 0
     while i < bt.size or j < st.size:
         if j < st.size and (i >= bt.size or st[j] <= bt[i]):
-            last[sy[j] * width + sx[j]] = st[j]
             ox[k] = sx[j]; oy[k] = sy[j]; ot[k] = st[j]; op[k] = sp[j]; ol[k] = 1
             k += 1; j += 1
         else:
-            t = bt[i]; pix = by[i] * width + bx[i]
-            # look ahead m µs in the snow for this pixel
-            hit = t - last[pix] <= w
-            q = j
-            while not hit and q < st.size and st[q] <= t + m:
-                if sy[q] * width + sx[q] == pix:
-                    hit = True
+            t = bt[i]
+            while q < st.size and st[q] <= t + m:
+                latest[sy[q] * width + sx[q]] = st[q]
                 q += 1
-            if not hit:
+            if latest[by[i] * width + bx[i]] < t - w:
                 ox[k] = bx[i]; oy[k] = by[i]; ot[k] = t; op[k] = bp[i]; ol[k] = 0
                 k += 1
             i += 1
