@@ -144,6 +144,8 @@ pub fn generate<'py>(
         out,
         jobs,
         shard,
+        shard_from: None,
+        cache: None,
         resume,
         force,
         fail_fast: false,

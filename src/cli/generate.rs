@@ -1,9 +1,10 @@
-//! `snowkey generate RECIPE [--out DIR] [--jobs N] [--shard I/N] [--resume] [--dry-run]
-//! [--force] [--keep-going] [--fail-fast] [--merge-manifests]`.
+//! `snowkey generate RECIPE [--out DIR] [--jobs N] [--shard I/N|auto|auto/N] [--cache DIR]
+//! [--resume] [--dry-run] [--force] [--keep-going] [--fail-fast] [--merge-manifests]`.
 
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use snowkey::pipeline::{self, Options, Progress, ShardRef};
+use snowkey::pipeline::shard::{self, ShardArg};
+use snowkey::pipeline::{self, Options, Progress};
 use snowkey::recipe::{self, inputs};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -20,9 +21,15 @@ pub struct Args {
     /// Worker threads (results are identical for any value).
     #[arg(long, default_value_t = default_jobs())]
     pub jobs: usize,
-    /// Generate only shard I of N (sequences with index % N == I), e.g. `--shard 0/4`.
-    #[arg(long, value_parser = parse_shard)]
-    pub shard: Option<ShardRef>,
+    /// Generate only shard I of N (sequences with index % N == I), e.g. `--shard 0/4`;
+    /// `auto` reads I/N from a SLURM job array or a Kubernetes Indexed Job (`auto/N`, or
+    /// SNOWKEY_SHARD_COUNT, gives N there).
+    #[arg(long, value_parser = shard::parse)]
+    pub shard: Option<ShardArg>,
+    /// The shared cache of scenes, snow clips and depth maps (default
+    /// `[background.synthetic] cache`, else OUT/.snowkey/cache); shards may share one.
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
     /// Skip samples that are already complete and whose hashes match.
     #[arg(long)]
     pub resume: bool,
@@ -52,22 +59,6 @@ fn default_jobs() -> usize {
     std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1)
-}
-
-fn parse_shard(s: &str) -> Result<ShardRef, String> {
-    let (i, n) = s.split_once('/').ok_or("use I/N, e.g. 0/4")?;
-    let index: usize = i
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{i}` is not a shard index"))?;
-    let count: usize = n
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{n}` is not a shard count"))?;
-    if count == 0 || index >= count {
-        return Err(format!("shard {index}/{count}: need 0 <= I < N"));
-    }
-    Ok(ShardRef { index, count })
 }
 
 /// Draws progress: an indicatif bar with ETA on a terminal, plain lines otherwise.
@@ -160,10 +151,22 @@ pub fn run(args: Args) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("{}-out", r.name)));
+    let resolved = match args.shard {
+        Some(a) => Some(shard::resolve(a, &|k| std::env::var(k).ok())?),
+        None => None,
+    };
+    if let Some(r) = &resolved {
+        match &r.from {
+            Some(f) => println!("shard {}/{} (from {f})", r.shard.index, r.shard.count),
+            None => println!("shard {}/{}", r.shard.index, r.shard.count),
+        }
+    }
     let opts = Options {
         out: out.clone(),
         jobs: args.jobs.max(1),
-        shard: args.shard,
+        shard: resolved.as_ref().map(|r| r.shard),
+        shard_from: resolved.and_then(|r| r.from),
+        cache: args.cache.clone(),
         resume: args.resume,
         force: args.force,
         fail_fast: args.fail_fast,
@@ -198,6 +201,25 @@ pub fn run(args: Args) -> Result<()> {
         rep.failures.len()
     );
     println!("manifest: {}", rep.manifest.display());
+    let c = &rep.cache;
+    println!(
+        "cache {}: scenes {} reused, {} made; snow clips {} reused, {} made; depth maps {} reused, {} computed",
+        c.root.display(),
+        c.scenes.0,
+        c.scenes.1,
+        c.clips.0,
+        c.clips.1,
+        c.depth.0,
+        c.depth.1
+    );
+    if c.swept_out + c.swept_cache > 0 {
+        println!(
+            "removed temporaries of a killed run: {} under {}, {} in the cache",
+            c.swept_out,
+            out.display(),
+            c.swept_cache
+        );
+    }
     if let Some(s) = &rep.stats {
         println!("stats: {}", s.display());
     }

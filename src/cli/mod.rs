@@ -9,6 +9,7 @@ pub mod eval;
 pub mod frame;
 pub mod generate;
 pub mod inspect;
+pub mod merge;
 pub mod render;
 pub mod simulate;
 pub mod stats;
@@ -49,6 +50,8 @@ pub enum Command {
     Validate(validate::Args),
     /// Generate a dataset from a recipe.
     Generate(generate::Args),
+    /// Merge shard folders into one dataset by hard links (no copies).
+    Merge(merge::Args),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -64,5 +67,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Desnow(a) => desnow::run(a),
         Command::Validate(a) => validate::run(a),
         Command::Generate(a) => generate::run(a),
+        Command::Merge(a) => merge::run(a),
     }
 }

@@ -13,6 +13,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 pub struct CachedDepth<S> {
     inner: S,
     dir: PathBuf,
+    /// Where new entries are written before the rename into `dir` (same file system).
+    staging: Option<PathBuf>,
     hits: AtomicU64,
     misses: AtomicU64,
 }
@@ -37,9 +39,17 @@ impl<S: DepthSource> CachedDepth<S> {
         Ok(Self {
             inner,
             dir: dir.to_path_buf(),
+            staging: None,
             hits: AtomicU64::new(0),
             misses: AtomicU64::new(0),
         })
+    }
+
+    /// Write new entries in `dir` first and rename them into the cache (a shared cache's
+    /// per-process temporary folder, which a later run removes should this one be killed).
+    pub fn with_staging(mut self, dir: &Path) -> Self {
+        self.staging = Some(dir.to_path_buf());
+        self
     }
 
     /// The cache file for `image`, if the source is cacheable.
@@ -84,7 +94,15 @@ impl<S: DepthSource> DepthSource for CachedDepth<S> {
         }
         self.misses.fetch_add(1, Ordering::Relaxed);
         let map = self.inner.depth(image)?;
-        write_exr_z(&path, map.width, map.height, &map.data)?;
+        match &self.staging {
+            None => write_exr_z(&path, map.width, map.height, &map.data)?,
+            Some(dir) => {
+                let name = path.file_name().unwrap_or_default().to_string_lossy();
+                let tmp = dir.join(format!("{:016x}-{name}", rand::random::<u64>()));
+                write_exr_z(&tmp, map.width, map.height, &map.data)?;
+                std::fs::rename(&tmp, &path).map_err(|e| crate::io::IoError::os(&path, e))?;
+            }
+        }
         Ok(map)
     }
 

@@ -22,6 +22,9 @@ const BATCH: usize = 1 << 16;
 /// file is read back a few times and deleted, and the simulator's events compress well).
 const SCRATCH_ZSTD_LEVEL: u8 = 1;
 
+/// Part of a cached simulated clip's key: how the file is written (bump on change).
+pub const FORMAT: &[u8] = b"dsec-events-h5 zstd-1";
+
 /// A snow clip, in its own sensor frame and source time.
 #[derive(Debug)]
 pub struct ClipEvents {
@@ -84,13 +87,19 @@ impl ClipEvents {
         let mut w = DsecWriter::create(scratch, opts)?;
         crate::simulate::simulate_snow(params, &mut |b| Ok(w.write(&b, None)?))?;
         w.finish()?;
-        Ok(Self {
+        Ok(Self::simulated_at(params, scratch, label))
+    }
+
+    /// A simulated clip already written to `file` (by [`ClipEvents::simulated`] with the
+    /// same `params`, e.g. a cache entry).
+    pub fn simulated_at(params: &SnowParams, file: &Path, label: String) -> Self {
+        Self {
             size: params.size,
             start: params.start,
             end: params.start + params.duration,
             label,
-            data: ClipData::Dsec(scratch.to_path_buf()),
-        })
+            data: ClipData::Dsec(file.to_path_buf()),
+        }
     }
 
     /// Open a recording: `start_us` / `end_us` are relative to its first event (`None`:

@@ -3,21 +3,27 @@
 //! stage)) -> outputs (atomic samples, manifest, splits, stats). The library never prints:
 //! progress goes to a callback the CLI draws.
 
+pub mod cache;
 pub mod clip;
 pub mod lighting;
 pub mod manifest;
+pub mod merge;
 pub mod ondemand;
 pub mod plan;
 mod run;
 pub mod sample;
 pub mod sequence;
+pub mod shard;
 pub mod snow;
 pub mod sources;
 
 pub use manifest::{merge, Manifest, ShardRef};
+pub use merge::{merge_shards, MergeMode, MergeReport};
 pub use ondemand::OnDemand;
 pub use plan::{epoch_seed, Plan, SamplePlan, SeqDraw, SequencePlan};
-pub use run::{build_plan, finalize, generate, merge_manifests, prepare_output, Outcome, Report};
+pub use run::{
+    build_plan, finalize, generate, merge_manifests, prepare_output, CacheReport, Outcome, Report,
+};
 
 use std::path::{Path, PathBuf};
 use thiserror::Error;
@@ -73,6 +79,10 @@ pub struct Options {
     /// Worker threads (>= 1).
     pub jobs: usize,
     pub shard: Option<ShardRef>,
+    /// Where the shard came from (`--shard auto`: the scheduler variables), for the manifest.
+    pub shard_from: Option<String>,
+    /// The shared cache folder (`None`: [`sources::default_cache`]).
+    pub cache: Option<PathBuf>,
     /// Skip finished samples whose hashes match.
     pub resume: bool,
     /// Overwrite an output folder that holds something else.

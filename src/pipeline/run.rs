@@ -32,6 +32,20 @@ pub struct Report {
     pub failures: Vec<FailureEntry>,
     pub manifest: PathBuf,
     pub stats: Option<PathBuf>,
+    pub cache: CacheReport,
+}
+
+/// What the shared cache did in a run, and what was cleaned up after a killed run.
+#[derive(Debug, Clone, Default)]
+pub struct CacheReport {
+    pub root: PathBuf,
+    /// `(hits, misses)` of prepared synthetic scenes, simulated clips and depth maps.
+    pub scenes: (u64, u64),
+    pub clips: (u64, u64),
+    pub depth: (u64, u64),
+    /// Temporaries of killed runs removed: under the output, and in the cache.
+    pub swept_out: usize,
+    pub swept_cache: usize,
 }
 
 /// Identity of the dataset in an output folder (`.snowkey/dataset.json`).
@@ -218,9 +232,10 @@ pub fn generate(
     let (si, sn) = opts.shard.map(|s| (s.index, s.count)).unwrap_or((0, 1));
     let tag = format!("shard-{si}-of-{sn}");
     let work = opts.out.join(STATE).join("tmp").join(&tag);
-    let mut sources = Sources::new(recipe, &opts.out)
-        .with_workers(opts.jobs)
-        .with_scratch_root(&work);
+    let mut sources = Sources::new(recipe, &opts.out).with_workers(opts.jobs);
+    if let Some(c) = &opts.cache {
+        sources = sources.with_cache_root(c);
+    }
     let plan = build_plan(&sources)?;
     for w in &plan.warnings {
         progress(Progress::Warning(w.clone()));
@@ -229,6 +244,11 @@ pub fn generate(
         clear_dataset(&opts.out)?;
     }
     claim_output(recipe, opts)?;
+    let _lock = lock_output(&opts.out)?;
+    // A killed run's leftovers: temporaries anywhere under the output (the cache is swept
+    // when opened, of dead processes' temporaries only, as other shards may share it).
+    let swept_cache = sources.cache()?.swept;
+    let swept_out = sweep_output(&opts.out, sources.cache_root())?;
     let seqs = plan.shard(si, sn);
     let tasks: Vec<(&SequencePlan, usize)> = seqs
         .iter()
@@ -340,6 +360,7 @@ pub fn generate(
             Layout::Dsec => "dsec".into(),
         },
         shard: opts.shard,
+        shard_from: opts.shard_from.clone(),
         inputs: input_entries(&sources, &seqs)?,
         samples: Vec::new(),
         sequences: Vec::new(),
@@ -380,6 +401,15 @@ pub fn generate(
     } else {
         finalize(recipe, &opts.out, &manifest, !opts.no_stats, progress)?
     };
+    let c = sources.opened_cache();
+    let cache = CacheReport {
+        root: sources.cache_root().to_path_buf(),
+        scenes: c.map_or((0, 0), |c| c.scenes.get()),
+        clips: c.map_or((0, 0), |c| c.clips.get()),
+        depth: sources.depth_stats(),
+        swept_out,
+        swept_cache,
+    };
     Ok(Report {
         planned: tasks.len(),
         generated,
@@ -387,7 +417,31 @@ pub fn generate(
         failures,
         manifest: mpath,
         stats,
+        cache,
     })
+}
+
+/// Hold `<out>/.snowkey/lock` for the run: a second `generate` on the same folder is refused
+/// (it would sweep the first one's temporaries).
+fn lock_output(out: &Path) -> Result<std::fs::File, PipelineError> {
+    let p = out.join(STATE).join("lock");
+    let f = std::fs::File::create(&p).map_err(|e| PipelineError::io(&p, e))?;
+    match f.try_lock() {
+        Ok(()) => Ok(f),
+        Err(std::fs::TryLockError::WouldBlock) => Err(PipelineError::Output {
+            path: out.to_path_buf(),
+            message: "another `snowkey generate` is writing this folder (it holds .snowkey/lock); give each shard its own --out".into(),
+        }),
+        Err(std::fs::TryLockError::Error(e)) => Err(PipelineError::io(&p, e)),
+    }
+}
+
+/// Remove the temporaries a killed run left under `out`, except inside the cache folder.
+fn sweep_output(out: &Path, cache_root: &Path) -> Result<usize, PipelineError> {
+    let out = out.canonicalize().map_err(|e| PipelineError::io(out, e))?;
+    let cache = cache_root.canonicalize().ok();
+    let skip: Vec<&Path> = cache.iter().map(|p| p.as_path()).collect();
+    super::cache::sweep_temporaries(&out, &skip)
 }
 
 /// DSEC-like layout: the sequence step of every sequence of the shard whose samples are
@@ -585,6 +639,10 @@ pub fn merge_manifests(
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<(PathBuf, Option<PathBuf>), PipelineError> {
     let m = super::manifest::merge(out)?;
+    let m = super::manifest::Manifest {
+        shard_from: None,
+        ..m
+    };
     if m.recipe_hash != recipe.hash {
         return Err(PipelineError::Output {
             path: out.to_path_buf(),

@@ -1,8 +1,9 @@
 //! Inputs of the execution: background folders (DSEC or generated synthetic scenes), their
 //! rectify maps and calibration (cached per background), and snow clips (recordings or
-//! simulated snowfall, cached per clip; simulated clips are written to a scratch folder
-//! that is removed with the [`Sources`]). Caches are filled once, whoever asks first;
-//! their content does not depend on the order of requests.
+//! simulated snowfall, cached per clip). Synthetic scenes, simulated clips and ONNX depth
+//! maps are entries of the shared on-disk cache ([`super::cache`], `generate --cache`).
+//! Caches are filled once, whoever asks first; their content does not depend on the order
+//! of requests.
 
 use super::plan::BackgroundTiming;
 use super::PipelineError;
@@ -12,6 +13,8 @@ use crate::recipe::{seed, Background, BackgroundKind, ClipKind, Recipe, SnowClip
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
+
+use super::cache::{self, Cache};
 
 pub use super::clip::ClipEvents;
 
@@ -32,13 +35,14 @@ pub struct Sources<'a> {
     backgrounds: Mutex<HashMap<String, Slot<BackgroundData>>>,
     /// One ONNX session per worker thread (a session runs one inference at a time).
     onnx: Vec<OnceLock<Result<Arc<OnnxSource>, String>>>,
-    /// Where the scratch folder of simulated clips is created (`<out>/.snowkey/tmp`).
-    scratch_root: PathBuf,
-    /// The scratch folder, created with the first simulated clip, removed on drop.
-    scratch: OnceLock<Result<tempfile::TempDir, String>>,
+    /// The shared cache's folder (`--cache`; default: `[background.synthetic] cache`,
+    /// else `<out>/.snowkey/cache`).
+    cache_root: PathBuf,
+    /// The cache, opened with the first entry written (or by [`Sources::cache`]).
+    cache: OnceLock<Result<Cache, String>>,
 }
 
-/// The recipe's ONNX depth network behind the on-disk cache (`<out>/.snowkey/depth-cache`).
+/// The recipe's ONNX depth network behind the shared cache's `depth/` entries.
 pub type OnnxSource = crate::depth::CachedDepth<crate::depth::OnnxDepth>;
 
 fn slot<T>(m: &Mutex<HashMap<String, Slot<T>>>, key: &str) -> Slot<T> {
@@ -54,45 +58,50 @@ impl<'a> Sources<'a> {
             clips: Mutex::default(),
             backgrounds: Mutex::default(),
             onnx: vec![OnceLock::new()],
-            scratch_root: out.join(".snowkey/tmp"),
-            scratch: OnceLock::new(),
+            cache_root: default_cache(recipe, out),
+            cache: OnceLock::new(),
         }
     }
 
-    /// Create the scratch folder of simulated clips under `dir` (the run's work folder,
-    /// which the next run clears should this one be killed).
-    pub fn with_scratch_root(mut self, dir: &Path) -> Self {
-        self.scratch_root = dir.to_path_buf();
+    /// Use the cache folder `dir` instead of the default.
+    pub fn with_cache_root(mut self, dir: &Path) -> Self {
+        self.cache_root = dir.to_path_buf();
         self
     }
 
-    /// Forget the snow clips and remove the scratch folder (once every sample has run).
+    /// The cache's folder (whether or not it is open yet).
+    pub fn cache_root(&self) -> &Path {
+        &self.cache_root
+    }
+
+    /// The shared cache, opened (and swept of dead processes' temporaries) on first use.
+    pub fn cache(&self) -> Result<&Cache, PipelineError> {
+        let r = self
+            .cache
+            .get_or_init(|| Cache::open(&self.cache_root).map_err(|e| e.to_string()));
+        r.as_ref().map_err(|e| PipelineError::Stage(e.clone()))
+    }
+
+    /// The cache, if it has been opened.
+    pub fn opened_cache(&self) -> Option<&Cache> {
+        self.cache.get().and_then(|r| r.as_ref().ok())
+    }
+
+    /// `(hits, misses)` of the depth maps of the ONNX sessions loaded so far.
+    pub fn depth_stats(&self) -> (u64, u64) {
+        self.onnx
+            .iter()
+            .filter_map(|s| s.get().and_then(|r| r.as_ref().ok()))
+            .map(|s| s.stats())
+            .fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+    }
+
+    /// Forget the snow clips (once every sample has run).
     pub fn release_clips(&mut self) {
         self.clips
             .get_mut()
             .unwrap_or_else(|e| e.into_inner())
             .clear();
-        if let Some(Ok(dir)) = self.scratch.take() {
-            let _ = dir.close();
-        }
-    }
-
-    fn scratch_dir(&self) -> Result<&Path, PipelineError> {
-        let r = self.scratch.get_or_init(|| {
-            std::fs::create_dir_all(&self.scratch_root)
-                .and_then(|_| {
-                    tempfile::Builder::new()
-                        .prefix("clips.")
-                        .tempdir_in(&self.scratch_root)
-                })
-                .map_err(|e| format!("{}: {e}", self.scratch_root.display()))
-        });
-        match r {
-            Ok(d) => Ok(d.path()),
-            Err(e) => Err(PipelineError::Stage(format!(
-                "scratch folder of snow clips: {e}"
-            ))),
-        }
     }
 
     /// Use `jobs` worker threads: the ONNX depth network then gets one session per worker
@@ -102,30 +111,24 @@ impl<'a> Sources<'a> {
         self
     }
 
-    /// Folder of a background in DSEC layout (synthetic scenes: in the scene cache, named
-    /// by the scene and a hash of its configuration).
+    /// Folder of a background in DSEC layout (synthetic scenes: the cache entry named by
+    /// the sha256 of the scene generator's configuration).
     pub fn background_dir(&self, bg: &Background) -> PathBuf {
         match &bg.kind {
             BackgroundKind::Dsec { dir } => dir.clone(),
-            BackgroundKind::Synthetic { .. } => match self.scene_config(bg) {
-                Some(c) => {
-                    let json = serde_json::to_vec(&c).unwrap_or_default();
-                    let h = crate::dataset::sample::sha256_bytes(&json);
-                    self.scene_cache().join(format!("{}-{}", bg.name, &h[..12]))
-                }
-                None => self.scene_cache().join(&bg.name),
-            },
+            BackgroundKind::Synthetic { .. } => {
+                let json = self
+                    .scene_config(bg)
+                    .and_then(|c| serde_json::to_vec(&c).ok())
+                    .unwrap_or_else(|| bg.name.as_bytes().to_vec());
+                self.scene_cache().join(cache::key(&[b"scene", &json]))
+            }
         }
     }
 
+    /// The folder of the prepared synthetic scenes (in the cache).
     pub fn scene_cache(&self) -> PathBuf {
-        match &self.recipe.background {
-            crate::recipe::BackgroundSource::Synthetic(s) => s
-                .cache
-                .clone()
-                .unwrap_or_else(|| self.out.join(".snowkey/scenes")),
-            _ => self.out.join(".snowkey/scenes"),
-        }
+        cache::entries_dir(&self.cache_root).join("scenes")
     }
 
     /// Whether a synthetic scene is a night scene: fixed by the recipe, or drawn once per
@@ -174,14 +177,16 @@ impl<'a> Sources<'a> {
             return Ok(());
         };
         let dir = self.background_dir(bg);
+        let cache = self.cache()?;
         if dir.join("events/left/events.h5").is_file() {
+            cache.scenes.hit();
             return Ok(());
         }
-        std::fs::create_dir_all(self.scene_cache())
-            .map_err(|e| PipelineError::io(&self.scene_cache(), e))?;
-        crate::simulate::scene::generate_sequence(&cfg, &dir, false, &mut |_| {})
+        cache.scenes.miss();
+        let tmp = cache.tmp_path("scene");
+        crate::simulate::scene::generate_sequence(&cfg, &tmp, false, &mut |_| {})
             .map_err(|e| PipelineError::Stage(format!("synthetic scene `{}`: {e}", bg.name)))?;
-        Ok(())
+        cache.publish(&tmp, &dir)
     }
 
     /// Frame timing of a background: from the files (DSEC) or the scene's clock.
@@ -259,10 +264,8 @@ impl<'a> Sources<'a> {
             ..Default::default()
         };
         let net = crate::depth::OnnxDepth::load(model, preset, opts)?;
-        Ok(crate::depth::CachedDepth::new(
-            net,
-            &self.out.join(".snowkey/depth-cache"),
-        )?)
+        let cache = self.cache()?;
+        Ok(crate::depth::CachedDepth::new(net, &cache.depth_dir())?.with_staging(cache.tmp()))
     }
 
     pub fn clip(&self, clip: &SnowClip) -> Result<Arc<ClipEvents>, PipelineError> {
@@ -320,9 +323,23 @@ impl<'a> Sources<'a> {
                 };
                 p.camera.contrast_on = cfg.contrast as f32;
                 p.camera.contrast_off = cfg.contrast as f32;
-                let h = crate::dataset::sample::sha256_bytes(clip.name.as_bytes());
-                let file = self.scratch_dir()?.join(format!("{}.h5", &h[..16]));
-                ClipEvents::simulated(&p, &file, format!("sim:{}", clip.name))
+                let label = format!("sim:{}", clip.name);
+                let json =
+                    serde_json::to_vec(&p).map_err(|e| PipelineError::Stage(e.to_string()))?;
+                let cache = self.cache()?;
+                let file = cache.clips_dir().join(format!(
+                    "{}.h5",
+                    cache::key(&[b"clip", &json, super::clip::FORMAT])
+                ));
+                if file.is_file() {
+                    cache.clips.hit();
+                } else {
+                    cache.clips.miss();
+                    let tmp = cache.tmp_path("clip.h5");
+                    drop(ClipEvents::simulated(&p, &tmp, label.clone())?);
+                    cache.publish(&tmp, &file)?;
+                }
+                Ok(ClipEvents::simulated_at(&p, &file, label))
             }
             (
                 ClipKind::Recording {
@@ -346,6 +363,9 @@ impl Sources<'_> {
     /// relative to the recipe's folder under it, else as it is. Never depends on where the
     /// output folder is.
     pub fn display_path(&self, p: &Path) -> String {
+        if let Ok(r) = p.strip_prefix(&self.cache_root) {
+            return format!("$CACHE/{}", r.display());
+        }
         if let Ok(r) = p.strip_prefix(&self.out) {
             return format!("$OUT/{}", r.display());
         }
@@ -356,4 +376,14 @@ impl Sources<'_> {
         }
         p.display().to_string()
     }
+}
+
+/// The default cache folder: the recipe's `[background.synthetic] cache`, else
+/// `<out>/.snowkey/cache`.
+pub fn default_cache(recipe: &Recipe, out: &Path) -> PathBuf {
+    match &recipe.background {
+        crate::recipe::BackgroundSource::Synthetic(s) => s.cache.clone(),
+        _ => None,
+    }
+    .unwrap_or_else(|| out.join(".snowkey/cache"))
 }
