@@ -19,7 +19,7 @@ DEMO_OUT ?= demo-out
 SNOWKEY_FIXTURES ?= $(firstword $(foreach d,$(CURDIR)/../shared/fixtures $(CURDIR)/../../shared/fixtures /work/shared/fixtures,$(if $(wildcard $(d)/README.md),$(abspath $(d)))))
 export SNOWKEY_FIXTURES
 
-.PHONY: setup apt venv build demo test test-rust test-python test-python-pkg python lint bench bench-smoke fuzz clean models
+.PHONY: test-cluster test-slow setup apt venv build demo test test-rust test-python test-python-pkg python lint bench bench-smoke fuzz clean models
 
 setup: apt venv
 
@@ -68,6 +68,15 @@ test-python: build models
 	ORT_DYLIB_PATH="$(ORT_LIB)" SNOWKEY_BIN=$(abspath target/release/snowkey) $(PY) -m pytest -q py/tests
 
 test: lint test-rust test-python test-python-pkg
+
+# A one-node SLURM cluster on this machine runs scripts/slurm_generate.sbatch (the job
+# script of docs/cluster.md) as a job array; merged shards == a single run (docs/cluster.md).
+test-cluster: build
+	scripts/test_cluster.sh
+
+# Tests too slow for every CI run (kill -9 during scene preparation, shards racing on one cache).
+test-slow: setup
+	cargo test --release --test cluster_kill -- --ignored
 
 # The Python package (docs/python.md): an abi3 wheel built by maturin from python/ (the
 # release profile, reusing the library `cargo build --release` compiled), installed into .venv.

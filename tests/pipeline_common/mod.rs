@@ -217,3 +217,52 @@ pub fn metas(root: &Path) -> BTreeMap<String, serde_json::Value> {
         .map(|(k, v)| (k, serde_json::from_slice(&v).unwrap()))
         .collect()
 }
+
+/// Scheduler variables a test clears so the host's environment cannot leak in.
+pub const SCHEDULER_VARS: [&str; 8] = [
+    "SLURM_JOB_ID",
+    "SLURM_ARRAY_TASK_ID",
+    "SLURM_ARRAY_TASK_MIN",
+    "SLURM_ARRAY_TASK_MAX",
+    "SLURM_ARRAY_TASK_STEP",
+    "SLURM_ARRAY_TASK_COUNT",
+    "JOB_COMPLETION_INDEX",
+    "SNOWKEY_SHARD_COUNT",
+];
+
+/// Run `snowkey ARGS` (any subcommand) in `dir` with only `env` of the scheduler
+/// variables set; (success, stdout, stderr).
+pub fn snowkey(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> (bool, String, String) {
+    let mut c = Command::cargo_bin("snowkey").unwrap();
+    c.current_dir(dir).args(args);
+    for k in SCHEDULER_VARS {
+        c.env_remove(k);
+    }
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    let o = c.output().unwrap();
+    let s = |b: &[u8]| String::from_utf8_lossy(b).into_owned();
+    (o.status.success(), s(&o.stdout), s(&o.stderr))
+}
+
+/// Every temporary of snowkey's atomic writers left under `root` (relative paths).
+pub fn temporaries(root: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let Ok(rd) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            let name = e.file_name().to_string_lossy().into_owned();
+            if snowkey::pipeline::cache::is_temporary(&name) {
+                out.push(p.strip_prefix(root).unwrap().display().to_string());
+            } else if p.is_dir() {
+                stack.push(p);
+            }
+        }
+    }
+    out
+}
