@@ -134,3 +134,17 @@ fn bad_environments_name_the_variable() {
     let both = [("SLURM_ARRAY_TASK_ID", "0"), ("JOB_COMPLETION_INDEX", "0")];
     assert!(msg(&both, "auto").contains("both"));
 }
+
+#[test]
+fn the_job_script_in_docs_cluster_md_is_the_tested_file() {
+    let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let doc = std::fs::read_to_string(repo.join("docs/cluster.md")).unwrap();
+    let file = std::fs::read_to_string(repo.join("scripts/slurm_generate.sbatch")).unwrap();
+    let start = doc
+        .find("<!-- scripts/slurm_generate.sbatch -->\n```sh\n")
+        .expect("docs/cluster.md shows the job script");
+    let body = &doc[start..];
+    let body = &body[body.find("```sh\n").unwrap() + 6..];
+    let body = &body[..body.find("```").unwrap()];
+    assert_eq!(body, file, "docs/cluster.md's job script differs from the file");
+}
