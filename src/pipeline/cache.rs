@@ -233,10 +233,17 @@ fn sweep(dir: &Path) -> Result<usize, PipelineError> {
             n += 1;
         }
     }
-    // Lock files of processes gone before they made a temporary folder.
+    // Lock files of processes gone before they made a temporary folder (older than a
+    // minute: a process that has just created its lock file has not locked it yet).
     if let Ok(rd) = std::fs::read_dir(dir.join("owners")) {
         for e in rd.flatten() {
-            if let Ok(f) = File::open(e.path()) {
+            let old = e
+                .metadata()
+                .and_then(|m| m.modified())
+                .ok()
+                .and_then(|t| t.elapsed().ok())
+                .is_some_and(|d| d.as_secs() > 60);
+            if let (true, Ok(f)) = (old, File::open(e.path())) {
                 let token = e.file_name().to_string_lossy().replace(".lock", "");
                 if !tmp.join(&token).exists() && f.try_lock().is_ok() {
                     let _ = std::fs::remove_file(e.path());
