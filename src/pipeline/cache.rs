@@ -118,7 +118,7 @@ impl Cache {
         );
         let lock_path = owners.join(format!("{token}.lock"));
         let lock = File::create(&lock_path).map_err(|e| io(&lock_path, e))?;
-        lock.lock().map_err(|e| io(&lock_path, e))?;
+        flock(&lock, true).map_err(|e| io(&lock_path, e))?;
         let swept = sweep(&dir)?;
         let tmp = dir.join("tmp").join(&token);
         std::fs::create_dir_all(&tmp).map_err(|e| io(&tmp, e))?;
@@ -225,7 +225,7 @@ fn sweep(dir: &Path) -> Result<usize, PipelineError> {
         let lock = File::open(&lock_path).ok();
         let free = match &lock {
             None => true,
-            Some(f) => f.try_lock().is_ok(),
+            Some(f) => flock(f, false).unwrap_or(false),
         };
         if free {
             std::fs::remove_dir_all(e.path()).map_err(|er| io(&e.path(), er))?;
@@ -245,13 +245,32 @@ fn sweep(dir: &Path) -> Result<usize, PipelineError> {
                 .is_some_and(|d| d.as_secs() > 60);
             if let (true, Ok(f)) = (old, File::open(e.path())) {
                 let token = e.file_name().to_string_lossy().replace(".lock", "");
-                if !tmp.join(&token).exists() && f.try_lock().is_ok() {
+                if !tmp.join(&token).exists() && flock(&f, false).unwrap_or(false) {
                     let _ = std::fs::remove_file(e.path());
                 }
             }
         }
     }
     Ok(n)
+}
+
+/// An exclusive `flock(2)` on `f` (released when the file is closed, also when the
+/// process is killed). `wait`: block until granted; otherwise `Ok(false)` when another
+/// process holds it.
+pub fn flock(f: &File, wait: bool) -> std::io::Result<bool> {
+    use std::os::unix::io::AsRawFd;
+    let op = libc::LOCK_EX | if wait { 0 } else { libc::LOCK_NB };
+    // SAFETY: flock on the descriptor of an open `File`, which outlives the call.
+    let r = unsafe { libc::flock(f.as_raw_fd(), op) };
+    if r == 0 {
+        return Ok(true);
+    }
+    let e = std::io::Error::last_os_error();
+    if e.raw_os_error() == Some(libc::EWOULDBLOCK) {
+        Ok(false)
+    } else {
+        Err(e)
+    }
 }
 
 /// The folder of this snowkey version's entries in the cache at `root`.

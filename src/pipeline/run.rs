@@ -426,13 +426,13 @@ pub fn generate(
 fn lock_output(out: &Path) -> Result<std::fs::File, PipelineError> {
     let p = out.join(STATE).join("lock");
     let f = std::fs::File::create(&p).map_err(|e| PipelineError::io(&p, e))?;
-    match f.try_lock() {
-        Ok(()) => Ok(f),
-        Err(std::fs::TryLockError::WouldBlock) => Err(PipelineError::Output {
+    match super::cache::flock(&f, false) {
+        Ok(true) => Ok(f),
+        Ok(false) => Err(PipelineError::Output {
             path: out.to_path_buf(),
             message: "another `snowkey generate` is writing this folder (it holds .snowkey/lock); give each shard its own --out".into(),
         }),
-        Err(std::fs::TryLockError::Error(e)) => Err(PipelineError::io(&p, e)),
+        Err(e) => Err(PipelineError::io(&p, e)),
     }
 }
 
