@@ -126,8 +126,9 @@ fn kill_9_during_scene_preparation_then_resume_gives_the_same_bytes() {
     assert_same(&p.join("full/ds"), &p.join("k/ds"));
 }
 
-/// Slow: two shards start at once on one cold cache (they race on both scenes), a third
-/// runs after them; every scene is made once per race at most and reused afterwards.
+/// Slow: two shards start at once on one cold cache (they race on the scenes), a third
+/// runs after them; every scene is made exactly once (the second shard waits on the
+/// entry's lock) and the merged result is the single run's.
 #[test]
 #[ignore]
 fn shards_racing_on_one_cache_all_succeed_with_the_same_bytes() {
@@ -151,15 +152,23 @@ fn shards_racing_on_one_cache_all_succeed_with_the_same_bytes() {
             .stderr(Stdio::null());
         c.spawn().unwrap()
     };
+    let made = |stdout: &str| -> u64 {
+        let l = stdout.lines().find(|l| l.starts_with("cache ")).unwrap();
+        let s = l.split("scenes ").nth(1).unwrap();
+        s.split(", ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap()
+    };
     let (a, b) = (spawn(0), spawn(1));
+    let mut total = 0;
     for ch in [a, b] {
         let o = ch.wait_with_output().unwrap();
         assert!(o.status.success());
+        total += made(&String::from_utf8_lossy(&o.stdout));
     }
     let o = spawn(2).wait_with_output().unwrap();
     assert!(o.status.success());
     let third = String::from_utf8_lossy(&o.stdout).into_owned();
     assert!(third.contains("scenes 1 reused, 0 made"), "{third}");
+    assert_eq!(total, 2, "two scenes, each made once across the racing shards");
     assert!(temporaries(&p.join("cache")).is_empty());
     let e = snowkey(
         p,

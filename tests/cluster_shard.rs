@@ -146,5 +146,8 @@ fn the_job_script_in_docs_cluster_md_is_the_tested_file() {
     let body = &doc[start..];
     let body = &body[body.find("```sh\n").unwrap() + 6..];
     let body = &body[..body.find("```").unwrap()];
-    assert_eq!(body, file, "docs/cluster.md's job script differs from the file");
+    assert_eq!(
+        body, file,
+        "docs/cluster.md's job script differs from the file"
+    );
 }

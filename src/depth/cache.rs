@@ -14,7 +14,7 @@ pub struct CachedDepth<S> {
     inner: S,
     dir: PathBuf,
     /// Where new entries are written before the rename into `dir` (same file system).
-    staging: Option<PathBuf>,
+    staging: Option<(PathBuf, PathBuf)>,
     hits: AtomicU64,
     misses: AtomicU64,
 }
@@ -47,8 +47,10 @@ impl<S: DepthSource> CachedDepth<S> {
 
     /// Write new entries in `dir` first and rename them into the cache (a shared cache's
     /// per-process temporary folder, which a later run removes should this one be killed).
-    pub fn with_staging(mut self, dir: &Path) -> Self {
-        self.staging = Some(dir.to_path_buf());
+    /// `locks`: a map is computed under `locks/<entry>.lock`, so a concurrent process that
+    /// needs the same map waits for it instead of computing it too.
+    pub fn with_staging(mut self, dir: &Path, locks: &Path) -> Self {
+        self.staging = Some((dir.to_path_buf(), locks.to_path_buf()));
         self
     }
 
@@ -75,28 +77,53 @@ impl<S: DepthSource> CachedDepth<S> {
     }
 }
 
+impl<S: DepthSource> CachedDepth<S> {
+    /// The map at `path` if it is there and of `image`'s size (a hit).
+    fn cached(&self, path: &Path, image: &Rgb) -> Result<Option<DepthMap>, DepthError> {
+        if !path.is_file() {
+            return Ok(None);
+        }
+        let m = read_exr_z(path)?;
+        if (m.width, m.height) != image.dims() {
+            return Ok(None);
+        }
+        self.hits.fetch_add(1, Ordering::Relaxed);
+        Ok(Some(DepthMap {
+            width: m.width,
+            height: m.height,
+            data: m.data,
+            kind: self.inner.kind(),
+        }))
+    }
+}
+
 impl<S: DepthSource> DepthSource for CachedDepth<S> {
     fn depth(&self, image: &Rgb) -> Result<DepthMap, DepthError> {
         let Some(path) = self.entry(image) else {
             return self.inner.depth(image);
         };
-        if path.is_file() {
-            let m = read_exr_z(&path)?;
-            if (m.width, m.height) == image.dims() {
-                self.hits.fetch_add(1, Ordering::Relaxed);
-                return Ok(DepthMap {
-                    width: m.width,
-                    height: m.height,
-                    data: m.data,
-                    kind: self.inner.kind(),
-                });
-            }
+        if let Some(m) = self.cached(&path, image)? {
+            return Ok(m);
         }
+        let _lock = match &self.staging {
+            Some((_, locks)) => {
+                let name = path.file_name().unwrap_or_default().to_string_lossy();
+                std::fs::create_dir_all(locks).map_err(|e| crate::io::IoError::os(locks, e))?;
+                let lp = locks.join(format!("{name}.lock"));
+                let f = std::fs::File::create(&lp).map_err(|e| crate::io::IoError::os(&lp, e))?;
+                crate::io::atomic::flock(&f, true).map_err(|e| crate::io::IoError::os(&lp, e))?;
+                if let Some(m) = self.cached(&path, image)? {
+                    return Ok(m);
+                }
+                Some(f)
+            }
+            None => None,
+        };
         self.misses.fetch_add(1, Ordering::Relaxed);
         let map = self.inner.depth(image)?;
         match &self.staging {
             None => write_exr_z(&path, map.width, map.height, &map.data)?,
-            Some(dir) => {
+            Some((dir, _)) => {
                 let name = path.file_name().unwrap_or_default().to_string_lossy();
                 let tmp = dir.join(format!("{:016x}-{name}", rand::random::<u64>()));
                 write_exr_z(&tmp, map.width, map.height, &map.data)?;

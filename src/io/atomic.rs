@@ -85,3 +85,22 @@ impl AtomicFile {
         Ok(())
     }
 }
+
+/// An exclusive `flock(2)` on `f` (released when the file is closed, also when the
+/// process is killed). `wait`: block until granted; otherwise `Ok(false)` when another
+/// process holds it.
+pub fn flock(f: &File, wait: bool) -> std::io::Result<bool> {
+    use std::os::unix::io::AsRawFd;
+    let op = libc::LOCK_EX | if wait { 0 } else { libc::LOCK_NB };
+    // SAFETY: flock on the descriptor of an open `File`, which outlives the call.
+    let r = unsafe { libc::flock(f.as_raw_fd(), op) };
+    if r == 0 {
+        return Ok(true);
+    }
+    let e = std::io::Error::last_os_error();
+    if e.raw_os_error() == Some(libc::EWOULDBLOCK) {
+        Ok(false)
+    } else {
+        Err(e)
+    }
+}

@@ -8,17 +8,20 @@
 //!   clips/<sha256 of the simulator params>.h5 simulated snow clips (DSEC events.h5)
 //!   depth/<sha256 of model, preset, image>.exr depth maps per frame and model
 //!   owners/<token>.lock          held (flock) by each live process using the cache
+//!   locks/<entry>.lock           held while an entry is computed (others wait for it)
 //!   tmp/<token>/                 that process's temporaries
 //! ```
 //!
 //! An entry is computed in the process's own `tmp/<token>/` and renamed into place, so no
-//! one ever reads a partial entry. Two processes racing on one entry both compute it (same
-//! bytes: the entries are deterministic); the second rename replaces a file with an equal
-//! one, or, for a scene folder, finds the folder there and discards its own copy. A killed
+//! one ever reads a partial entry. Two processes that need one entry at once: the second
+//! waits on the entry's lock and then finds it made. Without working locks they would both
+//! compute it (same bytes: entries are deterministic); the second rename replaces a file
+//! with an equal one, or, for a scene folder, finds the folder there and discards its copy. A killed
 //! process leaves its `tmp/<token>/`: the next process to open the cache removes every
 //! temporary folder whose owner's lock is free (the owner is gone), never a live one's.
 
 use super::PipelineError;
+use crate::io::atomic::flock;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -165,6 +168,41 @@ impl Cache {
             .join(format!("{:016x}-{name}", rand::random::<u64>()))
     }
 
+    /// Make sure the entry `dest` exists: a hit if it does; otherwise, under the entry's
+    /// lock (`locks/<name>.lock`, so a concurrent shard waits instead of computing it too),
+    /// `make` writes it into a temporary path, which is then renamed to `dest`.
+    pub fn entry<F>(&self, dest: &Path, counter: &Counter, make: F) -> Result<(), PipelineError>
+    where
+        F: FnOnce(&Path) -> Result<(), PipelineError>,
+    {
+        if dest.exists() {
+            counter.hit();
+            return Ok(());
+        }
+        let name = dest
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let locks = self.dir.join("locks");
+        std::fs::create_dir_all(&locks).map_err(|e| io(&locks, e))?;
+        let lp = locks.join(format!("{name}.lock"));
+        let lock = File::create(&lp).map_err(|e| io(&lp, e))?;
+        flock(&lock, true).map_err(|e| io(&lp, e))?;
+        if dest.exists() {
+            counter.hit();
+            return Ok(());
+        }
+        counter.miss();
+        let tmp = self.tmp_path(&name);
+        make(&tmp)?;
+        self.publish(&tmp, dest)
+    }
+
+    /// The folder of per-entry locks (for entries made outside [`Cache::entry`]).
+    pub fn locks_dir(&self) -> PathBuf {
+        self.dir.join("locks")
+    }
+
     /// Rename the finished temporary `tmp` (file or folder) to the entry `dest`. When
     /// another process got there first (a folder entry exists), `tmp` is discarded.
     pub fn publish(&self, tmp: &Path, dest: &Path) -> Result<(), PipelineError> {
@@ -252,25 +290,6 @@ fn sweep(dir: &Path) -> Result<usize, PipelineError> {
         }
     }
     Ok(n)
-}
-
-/// An exclusive `flock(2)` on `f` (released when the file is closed, also when the
-/// process is killed). `wait`: block until granted; otherwise `Ok(false)` when another
-/// process holds it.
-pub fn flock(f: &File, wait: bool) -> std::io::Result<bool> {
-    use std::os::unix::io::AsRawFd;
-    let op = libc::LOCK_EX | if wait { 0 } else { libc::LOCK_NB };
-    // SAFETY: flock on the descriptor of an open `File`, which outlives the call.
-    let r = unsafe { libc::flock(f.as_raw_fd(), op) };
-    if r == 0 {
-        return Ok(true);
-    }
-    let e = std::io::Error::last_os_error();
-    if e.raw_os_error() == Some(libc::EWOULDBLOCK) {
-        Ok(false)
-    } else {
-        Err(e)
-    }
 }
 
 /// The folder of this snowkey version's entries in the cache at `root`.

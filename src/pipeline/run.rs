@@ -426,7 +426,7 @@ pub fn generate(
 fn lock_output(out: &Path) -> Result<std::fs::File, PipelineError> {
     let p = out.join(STATE).join("lock");
     let f = std::fs::File::create(&p).map_err(|e| PipelineError::io(&p, e))?;
-    match super::cache::flock(&f, false) {
+    match crate::io::atomic::flock(&f, false) {
         Ok(true) => Ok(f),
         Ok(false) => Err(PipelineError::Output {
             path: out.to_path_buf(),

@@ -178,15 +178,11 @@ impl<'a> Sources<'a> {
         };
         let dir = self.background_dir(bg);
         let cache = self.cache()?;
-        if dir.join("events/left/events.h5").is_file() {
-            cache.scenes.hit();
-            return Ok(());
-        }
-        cache.scenes.miss();
-        let tmp = cache.tmp_path("scene");
-        crate::simulate::scene::generate_sequence(&cfg, &tmp, false, &mut |_| {})
-            .map_err(|e| PipelineError::Stage(format!("synthetic scene `{}`: {e}", bg.name)))?;
-        cache.publish(&tmp, &dir)
+        cache.entry(&dir, &cache.scenes, |tmp| {
+            crate::simulate::scene::generate_sequence(&cfg, tmp, false, &mut |_| {})
+                .map(|_| ())
+                .map_err(|e| PipelineError::Stage(format!("synthetic scene `{}`: {e}", bg.name)))
+        })
     }
 
     /// Frame timing of a background: from the files (DSEC) or the scene's clock.
@@ -265,7 +261,8 @@ impl<'a> Sources<'a> {
         };
         let net = crate::depth::OnnxDepth::load(model, preset, opts)?;
         let cache = self.cache()?;
-        Ok(crate::depth::CachedDepth::new(net, &cache.depth_dir())?.with_staging(cache.tmp()))
+        Ok(crate::depth::CachedDepth::new(net, &cache.depth_dir())?
+            .with_staging(cache.tmp(), &cache.locks_dir()))
     }
 
     pub fn clip(&self, clip: &SnowClip) -> Result<Arc<ClipEvents>, PipelineError> {
@@ -331,14 +328,9 @@ impl<'a> Sources<'a> {
                     "{}.h5",
                     cache::key(&[b"clip", &json, super::clip::FORMAT])
                 ));
-                if file.is_file() {
-                    cache.clips.hit();
-                } else {
-                    cache.clips.miss();
-                    let tmp = cache.tmp_path("clip.h5");
-                    drop(ClipEvents::simulated(&p, &tmp, label.clone())?);
-                    cache.publish(&tmp, &file)?;
-                }
+                cache.entry(&file, &cache.clips, |tmp| {
+                    ClipEvents::simulated(&p, tmp, label.clone()).map(drop)
+                })?;
                 Ok(ClipEvents::simulated_at(&p, &file, label))
             }
             (
