@@ -155,7 +155,14 @@ fn shards_racing_on_one_cache_all_succeed_with_the_same_bytes() {
     let made = |stdout: &str| -> u64 {
         let l = stdout.lines().find(|l| l.starts_with("cache ")).unwrap();
         let s = l.split("scenes ").nth(1).unwrap();
-        s.split(", ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap()
+        s.split(", ")
+            .nth(1)
+            .unwrap()
+            .split(' ')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
     };
     let (a, b) = (spawn(0), spawn(1));
     let mut total = 0;
@@ -168,7 +175,10 @@ fn shards_racing_on_one_cache_all_succeed_with_the_same_bytes() {
     assert!(o.status.success());
     let third = String::from_utf8_lossy(&o.stdout).into_owned();
     assert!(third.contains("scenes 1 reused, 0 made"), "{third}");
-    assert_eq!(total, 2, "two scenes, each made once across the racing shards");
+    assert_eq!(
+        total, 2,
+        "two scenes, each made once across the racing shards"
+    );
     assert!(temporaries(&p.join("cache")).is_empty());
     let e = snowkey(
         p,
