@@ -19,7 +19,7 @@ DEMO_OUT ?= demo-out
 SNOWKEY_FIXTURES ?= $(firstword $(foreach d,$(CURDIR)/../shared/fixtures $(CURDIR)/../../shared/fixtures /work/shared/fixtures,$(if $(wildcard $(d)/README.md),$(abspath $(d)))))
 export SNOWKEY_FIXTURES
 
-.PHONY: setup apt venv build demo test test-slow test-rust test-python test-python-pkg python lint bench bench-smoke fuzz clean models
+.PHONY: setup apt venv build demo test test-slow test-cluster test-rust test-python test-python-pkg python lint bench bench-smoke fuzz clean models
 
 setup: apt venv
 
@@ -70,10 +70,16 @@ test-python: build models
 test: lint test-rust test-python test-python-pkg
 
 # Slow cases kept out of `make test` (#[ignore]): SIGKILL at random moments of generate,
-# then --resume, in both layouts (minutes). Not the plot regenerators of simulate_plot.rs.
-SLOW_TESTS := pipeline_generate pipeline_dsec_layout
-test-slow: setup
+# then --resume, in both layouts; kill -9 during scene preparation and shards racing on one
+# cache (minutes). Not the plot regenerators of simulate_plot.rs.
+SLOW_TESTS := pipeline_generate pipeline_dsec_layout cluster_kill
+test-slow: build models
 	ORT_DYLIB_PATH="$(ORT_LIB)" cargo test --release --test it -- --ignored $(addsuffix ::,$(SLOW_TESTS))
+
+# A one-node SLURM cluster on this machine runs scripts/slurm_generate.sbatch (the job
+# script of docs/cluster.md) as a job array; merged shards == a single run (docs/cluster.md).
+test-cluster: build
+	scripts/test_cluster.sh
 
 # The Python package (docs/python.md): an abi3 wheel built by maturin from python/ (the
 # release profile, reusing the library `cargo build --release` compiled), installed into .venv.

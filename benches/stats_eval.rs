@@ -4,7 +4,7 @@
 //! `cargo bench --bench stats_eval -- --warm-up-time 1 --measurement-time 3`
 //! Set `SNOWKEY_BENCH_DATASET=/path/to/dataset` to also time `stats::compute` on it.
 
-#[path = "../tests/stats_fixture/mod.rs"]
+#[path = "../tests/it/stats_fixture/mod.rs"]
 mod stats_fixture;
 
 #[path = "common/report.rs"]

@@ -33,9 +33,10 @@ class Dataset:
 
     ``cache``: the folder in the role of ``generate --out`` for synthetic scenes and the
     ONNX depth cache (default ``$XDG_CACHE_HOME/snowkey/<name>-<hash>``); pass a dataset
-    folder ``generate`` wrote to reuse its scenes. Simulated snow clips are kept in
-    ``<cache>/.snowkey/clips`` (simulated once, then shared by later datasets, workers and
-    processes). ``hashes``: fill ``meta["hashes"]`` as generate does (encodes the files in
+    folder ``generate`` wrote to reuse its scenes. Synthetic scenes, simulated snow clips
+    and depth maps are kept in the shared cache ``<cache>/.snowkey/cache`` (or the recipe's
+    ``[background.synthetic] cache``), the one ``generate`` uses (docs/cluster.md): made
+    once, then shared by later datasets, workers, processes and ``generate`` runs. ``hashes``: fill ``meta["hashes"]`` as generate does (encodes the files in
     a temporary folder; ``False`` is faster and leaves it empty). ``metrics``: compute
     ``meta["metrics"]`` (PSNR and SSIM of the snowy image, as generate writes them);
     ``False`` saves ~15 % of a sample and leaves both ``None``. ``threads``: Rust threads per process. ``prepare``: generate the split's

@@ -21,14 +21,13 @@ pub struct OnDemand<'a> {
 }
 
 impl<'a> OnDemand<'a> {
-    /// Plan `recipe` with `out` in the role of `generate --out` (it holds the synthetic
-    /// scene cache, the depth cache and, in `.snowkey/clips`, the simulated snow clips,
-    /// so that another process or a later run reuses them; nothing else is written there). `jobs`: ONNX
-    /// depth sessions (one per concurrent caller).
+    /// Plan `recipe` with `out` in the role of `generate --out`: its shared cache (the
+    /// default of `generate --cache`, `OUT/.snowkey/cache` or `[background.synthetic] cache`)
+    /// holds the synthetic scenes, the simulated snow clips and the depth maps, so that
+    /// another process, a later run or `generate` itself reuses them; nothing else is
+    /// written there. `jobs`: ONNX depth sessions (one per concurrent caller).
     pub fn new(recipe: &'a Recipe, out: &Path, jobs: usize) -> Result<Self, PipelineError> {
-        let sources = Sources::new(recipe, out)
-            .with_workers(jobs)
-            .with_clip_cache(&out.join(".snowkey/clips"));
+        let sources = Sources::new(recipe, out).with_workers(jobs);
         let plan = super::build_plan(&sources)?;
         Ok(Self {
             sources,

@@ -141,7 +141,7 @@ pub struct SyntheticCfg {
     pub speed_mps: f64,
     /// "day", "night" or "lighting" (follow the per-sequence lighting draw).
     pub lighting: String,
-    /// Cache folder for generated scenes; `None`: `<out>/.snowkey/scenes`.
+    /// The shared cache folder (scenes, simulated clips, depth maps); `None`: `<out>/.snowkey/cache`.
     pub cache: Option<PathBuf>,
 }
 

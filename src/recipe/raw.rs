@@ -88,7 +88,7 @@ pub struct RawSynthetic {
     pub speed_mps: Option<S<f64>>,
     /// "day", "night" or "lighting" (follow the per-sequence lighting draw).
     pub lighting: Option<S<String>>,
-    /// Where generated scenes are cached (default: `<out>/.snowkey/scenes`).
+    /// The shared cache folder: scenes, simulated clips, depth maps (default: `<out>/.snowkey/cache`).
     pub cache: Option<S<String>>,
 }
 

@@ -450,6 +450,7 @@ fn convert_and_inspect_memory_does_not_grow_with_the_recording() {
             .len(),
         12_000_000
     );
+}
 
 /// `--compression` sets the filter of an .h5 output (events unchanged); for a format
 /// without compression, and for a bad value, it is an error naming the file or the value

@@ -343,6 +343,7 @@ fn validate_writes_nothing() {
         "validate created or removed files"
     );
     assert!(after == before, "validate changed a file");
+}
 
 #[test]
 fn output_compression_is_checked_with_key_and_line() {
