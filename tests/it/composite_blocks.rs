@@ -1,7 +1,6 @@
 //! Streams longer than one merge block ([`BLOCK`] background events), and the reusable
 //! entry point [`composite_into`]: identical to the slow reference and to [`composite`].
 
-
 use crate::composite_common::*;
 use rand::Rng;
 use snowkey::composite::{

@@ -1,9 +1,8 @@
 //! `snowkey composite` end to end: DSEC files in, DSEC + labels out, equal to the library;
 //! bad inputs fail with a clear message and write nothing.
 
-
-use assert_cmd::Command;
 use crate::composite_common::*;
+use assert_cmd::Command;
 use snowkey::composite::{composite, coverage_matte, CompositeParams, Frame};
 use snowkey::io::dsec::{DsecEventFile, DsecWriteOptions, DsecWriter};
 use snowkey::io::images;

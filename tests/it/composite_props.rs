@@ -1,6 +1,5 @@
 //! Property tests of the compositor (spec/compositing.md §4–§6).
 
-
 use crate::composite_common::*;
 use proptest::prelude::*;
 use snowkey::composite::{

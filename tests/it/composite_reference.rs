@@ -1,6 +1,5 @@
 //! The compositor against the slow reference in `composite_common` on randomized inputs.
 
-
 use crate::composite_common::*;
 use rand::Rng;
 use snowkey::composite::{

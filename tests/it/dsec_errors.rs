@@ -1,8 +1,8 @@
 //! Bad DSEC input: every case gives an error naming the file and the object, a non-zero
 //! exit from `snowkey inspect`, and no panic.
 
-use assert_cmd::Command;
 use crate::dsec_common::fixture_seq;
+use assert_cmd::Command;
 use snowkey::io::dsec::{DsecEventFile, DsecSequence};
 use snowkey::Micros;
 use std::path::{Path, PathBuf};

@@ -1,8 +1,8 @@
 //! `snowkey inspect` on the shared DSEC fixture (every figure of its expected JSON) and on
 //! files written by snowkey.
 
-use assert_cmd::Command;
 use crate::dsec_common::{expected, fixture_seq};
+use assert_cmd::Command;
 use snowkey::io::dsec::{DsecWriteOptions, DsecWriter};
 use snowkey::io::evsnow_h5::write_evsnow_h5;
 use snowkey::Events;

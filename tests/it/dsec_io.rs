@@ -2,10 +2,10 @@
 //! force slice, streaming sources.
 
 use crate::dsec_common;
+use crate::dsec_common::fixture_seq;
 use snowkey::io::dsec::{DsecEventFile, DsecWriteOptions, DsecWriter, DSEC_SENSOR};
 use snowkey::io::EventSource;
 use snowkey::{Events, Micros};
-use crate::dsec_common::fixture_seq;
 
 fn sums(ev: &Events) -> (u64, u64, i128, u64) {
     (

@@ -1,5 +1,6 @@
 //! DSEC sequence folder, rectify maps, disparity PNGs, EVSnow per-sample files.
 
+use crate::dsec_common::fixture_seq;
 use snowkey::events::SensorSize;
 use snowkey::io::dsec::{
     read_disparity_png, read_rectify_map, rectify, write_rectify_map, DsecSequence, RectifyMap,
@@ -7,7 +8,6 @@ use snowkey::io::dsec::{
 use snowkey::io::evsnow_h5::{write_evsnow_h5, EvsnowH5Reader, EvsnowH5Writer};
 use snowkey::io::EventSource;
 use snowkey::{Events, Micros};
-use crate::dsec_common::fixture_seq;
 
 #[test]
 fn fixture_sequence_metadata() {

@@ -1,6 +1,5 @@
 //! `snowkey eval` end to end: scores, JSON, CSV, and the errors for bad prediction folders.
 
-
 use crate::stats_fixture;
 use assert_cmd::Command;
 use std::path::Path;

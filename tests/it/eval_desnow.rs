@@ -1,7 +1,6 @@
 //! `snowkey desnow --method model-based` writes predictions that `eval` scores, and they
 //! undo the fabricated flakes (which follow the baseline's own event model).
 
-
 use crate::stats_fixture;
 use assert_cmd::Command;
 use std::path::Path;

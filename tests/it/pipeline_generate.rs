@@ -221,7 +221,7 @@ fn conflicting_flags_and_bad_shards_fail_before_any_work() {
     );
     for (shard, want) in [
         ("2/2", "need 0 <= I < N"),
-        ("0/0", "need 0 <= I < N"),
+        ("0/0", "the shard count must be at least 1"),
         ("5/3", "need 0 <= I < N"),
         ("x/2", "`x` is not a shard index"),
         ("1/y", "`y` is not a shard count"),
@@ -290,13 +290,14 @@ fn merge_manifests_refuses_missing_mixed_and_foreign_shards() {
         v["shard"]["index"] = 1.into();
         v["recipe_hash"] = "0".repeat(64).into();
     });
-    refused("shard manifests of different recipes");
+    let e = refused("is of another recipe than");
+    assert!(e.contains("manifest.shard-1-of-2.json"), "{e}");
     std::fs::remove_file(m.join("manifest.shard-1-of-2.json")).unwrap();
     // A manifest of a 3-way split among those of a 2-way split.
     write("manifest.shard-0-of-3.json", &|v| {
         v["shard"]["count"] = 3.into();
     });
-    let e = refused("differs from the other manifests'");
+    let e = refused("shard count 3 differs from");
     assert!(e.contains("manifest.shard-"), "{e}");
     std::fs::remove_file(m.join("manifest.shard-0-of-3.json")).unwrap();
     // Complete shards, but of another recipe than r.toml.

@@ -4,9 +4,8 @@
 //! warns once per background; the `[background.lighting]` table wins over `auto`; bad
 //! lighting keys fail validation with `file:line:col`.
 
-
-use assert_cmd::Command;
 use crate::pipeline_common::*;
+use assert_cmd::Command;
 use serde_json::Value;
 use std::path::Path;
 

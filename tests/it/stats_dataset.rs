@@ -1,6 +1,5 @@
 //! `stats::compute` / `write_report` on fabricated datasets in both layouts.
 
-
 use crate::stats_fixture;
 use snowkey::stats::{self, Layout};
 
@@ -34,7 +33,8 @@ fn evsnow_stats_match_what_was_written() {
         let rate = (f.background_events + f.snow_events) as f64 / 0.01;
         assert!((s.event_rate_hz.unwrap() - rate).abs() < 1e-6);
         // PSNR by the EVSnow rule (docs/eval.md), from the PNGs on disk:
-        // 20 log10(max(GT) / sqrt(MSE)), MSE over all channels.
+        // 20 log10(max(GT) / sqrt(MSE)), MSE over all channels of every row but the
+        // bottom 70 (EVSnow's evaluate.py crops them).
         let dir = dir.path().join(&f.split).join(&f.sequence);
         let png = |sub: &str| {
             image::open(dir.join(sub).join(format!("{}.png", f.name)))
@@ -42,10 +42,12 @@ fn evsnow_stats_match_what_was_written() {
                 .into_rgb8()
                 .into_raw()
         };
+        let rows = (stats_fixture::H - 70) as usize * stats_fixture::W as usize * 3;
         let (snowy, gt) = (png("masked_images"), png("gt_images"));
+        let (snowy, gt) = (&snowy[..rows], &gt[..rows]);
         let mse = snowy
             .iter()
-            .zip(&gt)
+            .zip(gt)
             .map(|(&a, &b)| (a as f64 - b as f64).powi(2))
             .sum::<f64>()
             / gt.len() as f64;

@@ -1,6 +1,5 @@
 //! `snowkey render events | xyt | sheet` on fabricated data.
 
-
 use crate::stats_fixture;
 use assert_cmd::Command;
 
