@@ -41,6 +41,11 @@ def same(a, b):
 @pytest.mark.parametrize("split", ["train", "test"])
 def test_epoch0_equals_generate_byte_for_byte(small_dataset, split):
     recipe, out = small_dataset
+    # generate left its simulated clips in the shared cache (docs/cluster.md; the reduced
+    # recipe's `[background.synthetic] cache`, next to it)...
+    cached = lambda: sorted(recipe.parent.glob("**/clips/*.h5"))
+    before = cached()
+    assert before, "generate's snow clips are in the shared cache"
     ds = snowkey.Dataset(recipe, split, cache=out)
     manifest = json.loads((out / "manifest.json").read_text())
     names = [(s["sequence"], s["name"]) for s in manifest["samples"] if s["split"] == split]
@@ -57,9 +62,8 @@ def test_epoch0_equals_generate_byte_for_byte(small_dataset, split):
         assert s["meta"]["hashes"]  # generate's hashes, recomputed from the same bytes
         np.testing.assert_array_equal(snowkey.voxel_grid(s["events"], 480, 640), f["voxel"])
     assert ds[-1]["meta"]["name"] == names[-1][1]
-    # The snow clip was simulated once into the clip cache, which later datasets read.
-    clips = list((out / ".snowkey" / "clips").glob("snowsim_*.h5"))
-    assert any(c.name.startswith(f"snowsim_{split}_") for c in clips), clips
+    # ... and the Dataset read them from there instead of simulating its own.
+    assert cached() == before
     with pytest.raises(IndexError):
         ds[len(ds)]
 
