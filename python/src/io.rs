@@ -38,8 +38,8 @@ type Read = (Events, Option<Vec<u8>>, Option<SensorSize>);
 
 fn read(path: &Path, t: (Micros, Micros), size: Option<SensorSize>) -> Result<Read> {
     let windowed = t.0 .0 != i64::MIN || t.1 .0 != i64::MAX;
-    if dsec::report::is_hdf5(path)? {
-        match dsec::report::hdf5_kind(path)? {
+    if snowkey::io::detect::is_hdf5_file(path)? {
+        match snowkey::io::detect::hdf5_kind(path)? {
             "dsec" => {
                 let mut f = DsecEventFile::open(path)?;
                 if let Some(s) = size {

@@ -229,7 +229,7 @@ fn parse_exposure(s: &str) -> Result<(i64, i64)> {
 /// Open an event file; a size the file declares (non-HDF5 formats) must be the sensor's.
 fn open(path: &Path, size: SensorSize) -> Result<Box<dyn EventSource>> {
     let src = open_events(path, &OpenOptions::default())?;
-    let declares = !snowkey::io::dsec::report::is_hdf5(path)?;
+    let declares = !snowkey::io::detect::is_hdf5_file(path)?;
     if let (true, Some(s)) = (declares, src.sensor_size()) {
         if s != size {
             bail!(
@@ -246,10 +246,10 @@ fn open(path: &Path, size: SensorSize) -> Result<Box<dyn EventSource>> {
 /// A DSEC background's `t_offset` and the end of the windows its `ms_to_idx` serves
 /// (`t_offset + 1000 (len - 1)` µs; `None` for an empty table); `None` for other formats.
 fn dsec_span(path: &Path) -> Result<Option<(i64, Option<i64>)>> {
-    if !snowkey::io::dsec::report::is_hdf5(path)? {
+    if !snowkey::io::detect::is_hdf5_file(path)? {
         return Ok(None);
     }
-    match snowkey::io::dsec::report::hdf5_kind(path)? {
+    match snowkey::io::detect::hdf5_kind(path)? {
         "dsec" => {
             let f = DsecEventFile::open(path)?;
             let off = f.t_offset();

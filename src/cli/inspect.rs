@@ -110,7 +110,9 @@ fn build(args: &Args) -> anyhow::Result<InspectReport> {
     }
     let format = match &args.format {
         Some(f) => f.clone(),
-        None if report::is_hdf5(p)? => report::hdf5_kind(p)?.to_string(),
+        None if snowkey::io::detect::is_hdf5_file(p)? => {
+            snowkey::io::detect::hdf5_kind(p)?.to_string()
+        }
         None if has_hdf5_extension(p) => bail!(
             "{}: not an HDF5 file, although its name says so (the content has no HDF5 \
              signature; pass --format to read it as another format)",

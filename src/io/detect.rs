@@ -166,6 +166,44 @@ pub fn metavision_error(path: &Path) -> IoError {
     }
 }
 
+/// Kind of HDF5 event file, from its objects.
+pub fn hdf5_kind(path: &Path) -> Result<&'static str, IoError> {
+    let f = super::dsec::h5util::open_file(path, 1 << 20)?;
+    if super::dsec::h5util::link_exists(&f, "events/t") {
+        Ok("dsec")
+    } else if f.link_exists("t") && f.link_exists("x") {
+        Ok("evsnow")
+    } else if super::dsec::h5util::link_exists(&f, "CD/events") {
+        Err(IoError::Unsupported {
+            path: path.to_path_buf(),
+            message: "Metavision HDF5 (`CD/events`, ECF filter 0x8ECF) is not supported: \
+                      convert the recording to RAW (EVT 2.0/3.0) and read that"
+                .into(),
+        })
+    } else {
+        Err(IoError::format(
+            path,
+            "HDF5 file with neither `events/{x,y,t,p}` (DSEC) nor root `x, y, t, p` (EVSnow)",
+        ))
+    }
+}
+
+/// Whether the file starts with the HDF5 signature (at 0, 512, 1024 or 2048).
+pub fn is_hdf5_file(path: &Path) -> Result<bool, IoError> {
+    use std::io::{Read, Seek, SeekFrom};
+    const SIG: [u8; 8] = [0x89, b'H', b'D', b'F', b'\r', b'\n', 0x1a, b'\n'];
+    let mut f = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
+    for off in [0u64, 512, 1024, 2048] {
+        let mut b = [0u8; 8];
+        f.seek(SeekFrom::Start(off))
+            .map_err(|e| IoError::os(path, e))?;
+        if f.read_exact(&mut b).is_ok() && b == SIG {
+            return Ok(true);
+        }
+    }
+    Ok(false)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -49,8 +49,7 @@ enum ClipData {
 }
 
 fn is_dsec_h5(path: &Path) -> Result<bool, PipelineError> {
-    Ok(crate::io::dsec::report::is_hdf5(path)?
-        && crate::io::dsec::report::hdf5_kind(path)? == "dsec")
+    Ok(crate::io::detect::is_hdf5_file(path)? && crate::io::detect::hdf5_kind(path)? == "dsec")
 }
 
 impl ClipEvents {

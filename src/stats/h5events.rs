@@ -5,7 +5,7 @@
 
 use super::StatsError;
 use crate::events::{Events, Micros};
-use crate::io::dsec::report::hdf5_kind;
+use crate::io::detect::hdf5_kind;
 use crate::io::dsec::DsecEventFile;
 use crate::io::evsnow_h5::EvsnowH5Reader;
 use crate::io::IoError;
@@ -59,7 +59,7 @@ pub fn read_any(
     path: &Path,
     window: Option<(Micros, Micros)>,
 ) -> Result<LabelledEvents, StatsError> {
-    let is_h5 = crate::io::dsec::report::is_hdf5(path).map_err(io)?;
+    let is_h5 = crate::io::detect::is_hdf5_file(path).map_err(io)?;
     let mut le = if is_h5 {
         match hdf5_kind(path).map_err(io)? {
             "dsec" => {
