@@ -218,12 +218,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         ),
         (None, None) => SensorSize::new(u16::MAX, u16::MAX),
     };
+    const CONVERT_BATCH: usize = 1 << 18;
     let mut sink = create_sink_with(&a.output, Some(to), out_size, a.compression.compression)?;
     let (time_shift, roi) = (a.time_shift, a.roi);
     let (mut n_in, mut n_out, mut roi_dropped) = (0u64, 0u64, 0u64);
     let mut shift: Option<i64> = None;
     // A reader thread decodes (and shifts / crops) while this thread writes: batches go
-    // through a bounded channel and their buffers come back for reuse.
+    // through a bounded channel and their buffers come back for reuse. Up to ~5 batches are
+    // alive at once (channel, reader, writer, the decoder's own), so a batch is 2^18 events
+    // (~3.4 MB): memory stays ~20 MB above the decoder's whatever the input's length.
     let (full_tx, full_rx) = std::sync::mpsc::sync_channel::<Events>(2);
     let (free_tx, free_rx) = std::sync::mpsc::channel::<Events>();
     let (src_r, counts, shift_r) = (
@@ -237,7 +240,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             let (n_in, n_out, roi_dropped) = counts;
             loop {
                 let mut b = free_rx.try_recv().unwrap_or_default();
-                if !src.next_batch_into(1 << 20, &mut b)? {
+                if !src.next_batch_into(CONVERT_BATCH, &mut b)? {
                     return Ok(());
                 }
                 *n_in += b.len() as u64;
