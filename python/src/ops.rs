@@ -164,19 +164,16 @@ pub fn composite<'py>(
             brightness: bright,
             keep_probability: keep,
         };
-        let out = comp::composite(&bg, &sn, &frame, &params)?;
-        let matte = match exposure {
-            Some((t0, t1)) => Some(
-                snowkey::render::coverage_matte(
-                    &sn,
-                    size,
-                    Micros(t0),
-                    Micros(t1),
-                    params.presence(),
-                )?
-                .to_u16(),
-            ),
-            None => None,
+        // With an exposure, the matte comes from the compositor's own presence pass.
+        let (out, matte) = match exposure {
+            Some((t0, t1)) => {
+                let (t0, t1) = (Micros(t0), Micros(t1));
+                let (out, covered) =
+                    comp::composite_with_coverage(&bg, &sn, &frame, &params, (t0, t1))?;
+                let m = snowkey::render::Matte::from_covered(size, covered, t0, t1)?;
+                (out, Some(m.to_u16()))
+            }
+            None => (comp::composite(&bg, &sn, &frame, &params)?, None),
         };
         Ok((
             Interleaved::new(&out.events, Some(&out.labels)),

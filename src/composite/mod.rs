@@ -279,6 +279,33 @@ pub fn composite_into(
     snow: &Events,
     out: &mut Composited,
 ) -> Result<(), CompositeError> {
+    composite_measured(c, bg, snow, out, None).map(|_| ())
+}
+
+/// [`composite`], and the coverage of exposure `[t0, t1]` ([`covered_us`] of `snow`) from
+/// the same pass of presence pairing: the matte and the event rules of a sample share it.
+/// `snow` must hold every snow event within `max(w, m)` before `t0` and after `t1`
+/// (the pipeline's sample range does), so the result equals [`covered_us`]'s.
+pub fn composite_with_coverage(
+    bg: &Events,
+    snow: &Events,
+    frame: &Frame,
+    params: &CompositeParams,
+    exposure: (Micros, Micros),
+) -> Result<(Composited, Vec<u32>), CompositeError> {
+    let mut c = Compositor::new(frame, params, snow.len())?;
+    let mut out = Composited::default();
+    let covered = composite_measured(&mut c, bg, snow, &mut out, Some(exposure))?;
+    Ok((out, covered.unwrap_or_default()))
+}
+
+fn composite_measured(
+    c: &mut Compositor,
+    bg: &Events,
+    snow: &Events,
+    out: &mut Composited,
+    exposure: Option<(Micros, Micros)>,
+) -> Result<Option<Vec<u32>>, CompositeError> {
     c.reset();
     out.clear_events();
     out.counts = Counts::default();
@@ -303,7 +330,8 @@ pub fn composite_into(
     c.set_streaming_stores(reused && n > STREAMING_STORES_ABOVE);
     c.push_snow(snow)?;
     c.finish_snow();
+    let covered = exposure.map(|(t0, t1)| c.snow_covered_us(t0, t1));
     c.run_background(bg, true, out)?;
     c.finish(out);
-    Ok(())
+    Ok(covered)
 }

@@ -329,42 +329,107 @@ pub fn covered_us(
     t1: Micros,
     params: PresenceParams,
 ) -> Vec<u32> {
-    let npx = size.pixels();
-    let mut covered = vec![0u64; npx];
     if t1.0 <= t0.0 {
-        return vec![0; npx];
+        return vec![0; size.pixels()];
     }
     let mut track = SnowTrack::new(size, params, snow.len());
-    for i in 0..snow.len() {
-        if snow.x[i] < size.width && snow.y[i] < size.height {
-            track.push(snow.x[i], snow.y[i], snow.t[i], snow.p[i]);
-        }
+    let inside = |i: usize| snow.x[i] < size.width && snow.y[i] < size.height;
+    if (0..snow.len()).all(inside) {
+        track.extend(snow);
+    } else {
+        let mut kept = snow.clone();
+        kept.retain_by_index(inside);
+        track.extend(&kept);
     }
-    // Per pixel the current merged interval; starts t - w arrive in non-decreasing order.
-    let mut cur: Vec<(i64, i64)> = vec![(i64::MAX, i64::MIN); npx];
-    let measure = |(a, b): (i64, i64)| -> u64 { (b.min(t1.0) - a.max(t0.0)).max(0) as u64 };
-    for i in 0..track.len() {
-        let px = size.index(track.x[i], track.y[i]);
-        let (a, b) = track.interval_at(i);
-        let c = &mut cur[px];
-        if c.1 == i64::MIN {
-            *c = (a, b);
-        } else if a <= c.1 {
-            c.1 = c.1.max(b);
-        } else {
-            covered[px] += measure(*c);
-            *c = (a, b);
+    track.covered_us(t0, t1)
+}
+
+impl SnowTrack {
+    /// [`covered_us`] of the held events: per pixel, the microseconds of `[t0, t1]` covered
+    /// by the union of their occluded intervals. Exact when the track holds every event
+    /// within `max(w, m)` before `t0` and after `t1` (the ends of those events are
+    /// final), as the compositor's does once all the snow of a range is pushed: the matte
+    /// of an exposure and the event rules then share one pass of pairing.
+    pub fn covered_us(&self, t0: Micros, t1: Micros) -> Vec<u32> {
+        let npx = self.pending.len();
+        let (t0, t1) = (t0.0, t1.0);
+        let span = t1.saturating_sub(t0);
+        if span <= 0 {
+            return vec![0; npx];
         }
-    }
-    for (px, c) in cur.iter().enumerate() {
-        if c.1 != i64::MIN {
-            covered[px] += measure(*c);
+        if span >= u32::MAX as i64 {
+            return self.covered_wide(t0, t1);
         }
+        // Only events whose interval `[t - w, end]` (end <= t + max(w, m)) meets [t0, t1].
+        let back = self.w.max(self.m);
+        let lo = self.t.partition_point(|&t| t < t0.saturating_sub(back));
+        let hi = self.t.partition_point(|&t| t.saturating_sub(self.w) <= t1);
+        // Per pixel the current merged interval, clipped to [t0, t1] and relative to t0
+        // (start in the high half, end in the low half): half the memory of absolute
+        // pairs, so the table stays closer to the cache. Starts arrive in
+        // non-decreasing order, and clipping keeps that order and every union's measure.
+        const EMPTY: u64 = u64::MAX;
+        let mut cur = vec![EMPTY; npx];
+        let mut covered = vec![0u32; npx];
+        for i in lo..hi.max(lo) {
+            let b = self.end[i];
+            if b < t0 {
+                continue;
+            }
+            let a = (self.t[i].saturating_sub(self.w).max(t0) - t0) as u32;
+            let b = (b.min(t1) - t0) as u32;
+            let px = self.y[i] as usize * self.width + self.x[i] as usize;
+            let c = &mut cur[px];
+            if *c == EMPTY {
+                *c = (a as u64) << 32 | b as u64;
+                continue;
+            }
+            let (ca, cb) = ((*c >> 32) as u32, *c as u32);
+            if a <= cb {
+                *c = (ca as u64) << 32 | cb.max(b) as u64;
+            } else {
+                covered[px] += cb - ca;
+                *c = (a as u64) << 32 | b as u64;
+            }
+        }
+        for (px, &c) in cur.iter().enumerate() {
+            if c != EMPTY {
+                covered[px] += c as u32 - (c >> 32) as u32;
+            }
+        }
+        covered
     }
-    covered
-        .into_iter()
-        .map(|c| c.min(u32::MAX as u64) as u32)
-        .collect()
+
+    /// [`SnowTrack::covered_us`] for an exposure of 2^32 µs or more (absolute times).
+    #[cold]
+    fn covered_wide(&self, t0: i64, t1: i64) -> Vec<u32> {
+        let npx = self.pending.len();
+        let mut covered = vec![0u64; npx];
+        let mut cur: Vec<(i64, i64)> = vec![(i64::MAX, i64::MIN); npx];
+        let measure = |(a, b): (i64, i64)| -> u64 { (b.min(t1) - a.max(t0)).max(0) as u64 };
+        for i in 0..self.len() {
+            let px = self.y[i] as usize * self.width + self.x[i] as usize;
+            let (a, b) = self.interval_at(i);
+            let c = &mut cur[px];
+            if c.1 == i64::MIN {
+                *c = (a, b);
+            } else if a <= c.1 {
+                c.1 = c.1.max(b);
+            } else {
+                covered[px] += measure(*c);
+                *c = (a, b);
+            }
+        }
+        for (px, c) in cur.iter().enumerate() {
+            if c.1 != i64::MIN {
+                covered[px] += measure(*c);
+            }
+        }
+        covered
+            .into_iter()
+            .map(|c| c.min(u32::MAX as u64) as u32)
+            .collect()
+    }
 }
 
 /// The 16-bit matte value of a coverage: `floor(c * 65535 + 0.5)` with

@@ -16,7 +16,7 @@ use super::merge::{Cursor, PixelState, BLOCK};
 use super::presence::{SnowTrack, MAX_HELD};
 use super::rules::pixel_flags;
 use super::{CompositeError, CompositeParams, Composited, Counts, Frame};
-use crate::events::{Events, EventsError, SensorSize};
+use crate::events::{Events, EventsError, Micros, SensorSize};
 
 /// Streaming operator of §4–§6. Feed with [`push_snow`](Self::push_snow) /
 /// [`push_background`](Self::push_background), collect with [`process`](Self::process),
@@ -176,6 +176,16 @@ impl Compositor {
             self.snow_last_t = Some(t);
         }
         Ok(())
+    }
+
+    /// [`SnowTrack::covered_us`] of the snow pushed so far: the coverage matte of exposure
+    /// `[t0, t1]` from the same presence intervals the event rules use. Exact once the snow
+    /// of the exposure's range (`max(w, m)` before `t0` and after `t1`) is all pushed
+    /// and none was evicted, i.e. after [`finish_snow`](Self::finish_snow) and before any
+    /// background is processed.
+    pub(crate) fn snow_covered_us(&self, t0: Micros, t1: Micros) -> Vec<u32> {
+        debug_assert!(self.snow_done && self.track.base() == 0);
+        self.track.covered_us(t0, t1)
     }
 
     /// Append the next batch of background events.

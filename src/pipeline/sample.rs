@@ -151,11 +151,6 @@ impl SampleJob<'_> {
         let snow_augment = placed.augment;
         let params = self.composite_params();
         let (t0, t1) = self.sample.exposure;
-        let matte = crate::render::coverage_matte(&snow, size, t0, t1, params.presence())?;
-        let cov = matte.coverage();
-        let blend = recipe.params.blend.parse().map_err(PipelineError::Stage)?;
-        let snowy = crate::render::snowy(&hazy, &cov, &bright, d.alpha, blend)?;
-        let mask = matte.mask(recipe.composite.mask_threshold);
         let frame = Frame {
             size,
             luminance: l_haze.data.clone(),
@@ -165,7 +160,15 @@ impl SampleJob<'_> {
                 .haze_thinning
                 .then(|| keep_probability(&gt, &depth, d.haze_a, d.haze_beta)),
         };
-        let merged = composite::composite(&bg_ev, &snow, &frame, &params)?;
+        // The matte of the exposure and the event rules from one pass of presence pairing
+        // (the range holds L before and after the exposure, so the matte is exact).
+        let (merged, covered) =
+            composite::composite_with_coverage(&bg_ev, &snow, &frame, &params, (t0, t1))?;
+        let matte = crate::render::Matte::from_covered(size, covered, t0, t1)?;
+        let cov = matte.coverage();
+        let blend = recipe.params.blend.parse().map_err(PipelineError::Stage)?;
+        let snowy = crate::render::snowy(&hazy, &cov, &bright, d.alpha, blend)?;
+        let mask = matte.mask(recipe.composite.mask_threshold);
         let (w0, w1) = self.sample.window;
         let r = merged.events.window_range(w0, w1);
         let events = merged.events.slice(r.clone());

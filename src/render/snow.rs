@@ -121,6 +121,27 @@ pub struct Matte {
 }
 
 impl Matte {
+    /// The matte of exposure `[t0, t1]` from per-pixel covered microseconds (row-major,
+    /// one per pixel of `size`), e.g. those [`crate::composite::composite_with_coverage`]
+    /// gives.
+    pub fn from_covered(
+        size: SensorSize,
+        covered_us: Vec<u32>,
+        t0: Micros,
+        t1: Micros,
+    ) -> Result<Self, RenderError> {
+        if t1 <= t0 {
+            return Err(RenderError::Exposure { t0: t0.0, t1: t1.0 });
+        }
+        check_size("coverage", (covered_us.len(), 1), (size.pixels(), 1))?;
+        Ok(Self {
+            width: size.width as usize,
+            height: size.height as usize,
+            covered_us,
+            exposure_us: (t1 - t0).0,
+        })
+    }
+
     /// Coverage `c = covered / T` in [0, 1].
     pub fn coverage(&self) -> Vec<f64> {
         let t = self.exposure_us as f64;
@@ -176,12 +197,7 @@ pub fn coverage_matte(
     } else {
         covered_us(&snow.slice(range), size, t0, t1, params)
     };
-    Ok(Matte {
-        width: size.width as usize,
-        height: size.height as usize,
-        covered_us: covered,
-        exposure_us: (t1 - t0).0,
-    })
+    Matte::from_covered(size, covered, t0, t1)
 }
 
 /// The snowy image from the hazy image, the coverage `c`, the brightness `b`, the opacity

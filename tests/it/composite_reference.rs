@@ -3,7 +3,8 @@
 use crate::composite_common::*;
 use rand::Rng;
 use snowkey::composite::{
-    composite, coverage_to_u16, covered_us, CompositeParams, Composited, Compositor, Frame,
+    composite, composite_with_coverage, coverage_to_u16, covered_us, CompositeParams, Composited,
+    Compositor, Frame,
 };
 use snowkey::{Events, Micros, SensorSize};
 
@@ -110,6 +111,52 @@ fn covered_us_matches_brute_force() {
                 "seed {seed} px {px}"
             );
         }
+    }
+}
+
+/// The matte from the compositor's own presence pass (what a pipeline sample uses) equals
+/// the brute-force coverage of the whole stream when the snow given holds `max(w, m)`
+/// before and after the exposure (or more), and the events equal `composite`'s.
+#[test]
+fn coverage_from_the_compositor_matches_brute_force_on_a_range() {
+    for seed in 0..300 {
+        let mut r = rng(5000 + seed);
+        let size = SensorSize::new(r.random_range(1..4), r.random_range(1..4));
+        let thinning = r.random_bool(0.2);
+        let frame = random_frame(&mut r, size, thinning);
+        let params = random_params(&mut r, thinning);
+        let span = r.random_range(1..30_000);
+        let n = r.random_range(0..200);
+        let snow = random_stream(&mut r, size, n, span);
+        let n_bg = r.random_range(0..100);
+        let bg = random_stream(&mut r, size, n_bg, span);
+        let t0 = r.random_range(-2000..span.max(1));
+        let t1 = t0 + r.random_range(1..5000);
+        let l = params.overlap_window_us.max(params.max_occlusion_us);
+        let ea = if r.random_bool(0.5) { 0 } else { 1_000 };
+        let eb = if r.random_bool(0.5) { 0 } else { 1_000 };
+        let range = snow.window_range(Micros(t0 - l - ea), Micros(t1 + l + 1 + eb));
+        let part = snow.slice(range);
+        let (got, covered) =
+            composite_with_coverage(&bg, &part, &frame, &params, (Micros(t0), Micros(t1))).unwrap();
+        let iv = all_intervals(
+            &snow,
+            size,
+            params.overlap_window_us,
+            params.max_occlusion_us,
+        );
+        for px in 0..size.pixels() {
+            assert_eq!(
+                covered[px],
+                covered_brute(&iv[px], t0, t1),
+                "seed {seed} px {px}"
+            );
+        }
+        assert_eq!(
+            got,
+            composite(&bg, &part, &frame, &params).unwrap(),
+            "seed {seed}"
+        );
     }
 }
 
