@@ -158,7 +158,23 @@ fn dsec_sequence(
         ));
     }
     if matches!(recipe.depth, DepthCfg::DsecDisparity) {
-        file(recipe, &dir.join("disparity/timestamps.txt"), key, rep)?;
+        let dts = dir.join("disparity/timestamps.txt");
+        file(recipe, &dts, key, rep)?;
+        // The rule `DsecSequence::open` applies when `generate` makes its plan.
+        let maps = ["disparity/event", "disparity/image"]
+            .iter()
+            .map(|d| count_pngs(&dir.join(d)))
+            .max()
+            .unwrap_or(0);
+        let stamps = count_lines(&dts, true).map_err(|m| input_err(recipe, &dts, key, m))?;
+        if maps > 0 && stamps != maps {
+            return Err(input_err(
+                recipe,
+                &dts,
+                key,
+                format!("{stamps} timestamps for {maps} disparity maps"),
+            ));
+        }
     }
     Ok(SequenceInfo {
         split: String::new(),
@@ -191,6 +207,21 @@ fn rectify_header(p: &Path) -> Result<(), String> {
         ));
     }
     Ok(())
+}
+
+/// PNG files in `dir` (0 if it is not a folder), as `DsecSequence::open` lists them.
+fn count_pngs(dir: &Path) -> usize {
+    std::fs::read_dir(dir)
+        .map(|rd| {
+            rd.filter_map(|e| e.ok())
+                .filter(|e| {
+                    e.path()
+                        .extension()
+                        .is_some_and(|x| x.eq_ignore_ascii_case("png"))
+                })
+                .count()
+        })
+        .unwrap_or(0)
 }
 
 fn count_lines(p: &Path, skip_comments: bool) -> Result<usize, String> {

@@ -126,3 +126,151 @@ fn models_that_do_not_fit_the_preset_are_rejected() {
     let e = load_err(&dir.path().join("missing.onnx"), Preset::dpt());
     assert!(e.contains("missing.onnx"), "{e}");
 }
+
+/// `snowkey frame --calib` with DSEC's rectified 1440 x 1080 frame and `--model` with
+/// `--depth-cache`: the image is warped into the 640 x 480 event view by the homography of
+/// the rig's geometry (camRect0 pixel -> cam0 ray -> cam1 ray -> camRect1 pixel, derived
+/// here from the calibration's matrices, bilinear: exact on a linear ramp), and the depth
+/// map comes from the cache when its key (model, preset, image content) is there.
+#[test]
+fn frame_calib_warps_a_1440x1080_frame_and_depth_cache_serves_the_map() {
+    use nalgebra::Vector3;
+    use snowkey::io::images;
+    let dir = tempfile::tempdir().unwrap();
+    let model = make_model(dir.path(), "tiny_dpt.onnx", &[]);
+    let yaml = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(std::env::var("SNOWKEY_FIXTURES").unwrap_or_else(|_| "../shared/fixtures".into()))
+        .join("dsec/zurich_synth_00_a/calibration/cam_to_cam.yaml");
+    let (w1, h1) = (1440usize, 1080usize);
+    // Linear ramps per channel (16-bit, so quantisation stays far below the 8-bit output).
+    let ramp = |flip: bool| {
+        let f = move |x: f64, y: f64| {
+            let (x, y) = if flip {
+                (w1 as f64 - x, h1 as f64 - y)
+            } else {
+                (x, y)
+            };
+            [
+                0.1 + 0.5 * x / w1 as f64 + 0.3 * y / h1 as f64,
+                0.9 - 0.6 * x / w1 as f64,
+                0.2 + 0.6 * y / h1 as f64,
+            ]
+        };
+        let mut img = Rgb::filled(w1, h1, [0.0; 3]);
+        for y in 0..h1 {
+            for x in 0..w1 {
+                let v = f(x as f64, y as f64);
+                for c in 0..3 {
+                    img.planes[c][y * w1 + x] = v[c];
+                }
+            }
+        }
+        (img, f)
+    };
+    let (img_a, fa) = ramp(false);
+    let (img_b, _) = ramp(true);
+    let (pa, pb) = (dir.path().join("a.png"), dir.path().join("b.png"));
+    images::write_rgb16(&pa, &img_a).unwrap();
+    images::write_rgb16(&pb, &img_b).unwrap();
+    let cache = dir.path().join("cache");
+    let frame = |img: &Path, out: &str| {
+        let o = Command::new(assert_cmd::cargo::cargo_bin("snowkey"))
+            .arg("frame")
+            .arg("--image")
+            .arg(img)
+            .arg("--calib")
+            .arg(&yaml)
+            .arg("--model")
+            .arg(&model)
+            .arg("--depth-cache")
+            .arg(&cache)
+            .args(["--A", "0.8", "--beta", "0", "--out"])
+            .arg(dir.path().join(out))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        dir.path().join(out)
+    };
+    let cached = || -> Vec<PathBuf> {
+        let mut v: Vec<PathBuf> = std::fs::read_dir(&cache)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        v.sort();
+        v
+    };
+    let out_a = frame(&pa, "a1");
+    // beta = 0: t = 1, so haze.png is the warped image itself.
+    let cam = snowkey::calib::CamToCam::from_file(&yaml).unwrap();
+    let hm = cam.cam_rect1.k()
+        * cam.r_rect1
+        * cam.r_10()
+        * cam.r_rect0.transpose()
+        * cam.cam_rect0.k().try_inverse().unwrap();
+    let haze = images::read_rgb(&out_a.join("haze.png")).unwrap();
+    assert_eq!((haze.width, haze.height), (640, 480));
+    // docs/frame.md: neighbours clamped to the edge, a sample point more than one pixel
+    // outside the frame gives 0. Inside: the ramp at the mapped point (bilinear is exact).
+    let (mut off, mut inside, mut black) = (0, 0, 0);
+    let (fw, fh) = (w1 as f64, h1 as f64);
+    for v in 0..480 {
+        for u in 0..640 {
+            let q = hm * Vector3::new(u as f64, v as f64, 1.0);
+            let (x, y) = (q.x / q.z, q.y / q.z);
+            let got = |c: usize| images::to_u8(haze.planes[c][v * 640 + u]);
+            if x <= -1.0 || y <= -1.0 || x >= fw || y >= fh {
+                assert_eq!([got(0), got(1), got(2)], [0; 3], "({u}, {v}) maps outside");
+                black += 1;
+                continue;
+            }
+            if !(0.0..=fw - 1.0).contains(&x) || !(0.0..=fh - 1.0).contains(&y) {
+                continue; // the clamped band along the frame's edge
+            }
+            inside += 1;
+            let want = fa(x, y);
+            for c in 0..3 {
+                let e = images::to_u8(want[c]);
+                assert!(
+                    got(c).abs_diff(e) <= 1,
+                    "({u}, {v}) channel {c}: {} vs {e}",
+                    got(c)
+                );
+                off += (got(c) != e) as usize;
+            }
+        }
+    }
+    assert!(
+        inside > 640 * 480 * 9 / 10,
+        "{inside} pixels inside the frame"
+    );
+    eprintln!("event view: {inside} pixels inside the frame, {black} outside (black)");
+    assert!(off < 640 * 480 * 3 / 1000, "{off} samples off by one");
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out_a.join("frame.json")).unwrap()).unwrap();
+    assert!(meta.to_string().contains("cam_to_cam.yaml"), "{meta}");
+    let depth_a = std::fs::read(out_a.join("depth.exr")).unwrap();
+    assert_eq!(
+        images::read_exr_z(&out_a.join("depth.exr")).unwrap().width,
+        640
+    );
+    // One map cached; the same image again is served from it (no second entry, same map);
+    // another image is another key.
+    assert_eq!(cached().len(), 1);
+    let entry_a = cached()[0].clone();
+    assert_eq!(
+        std::fs::read(frame(&pa, "a2").join("depth.exr")).unwrap(),
+        depth_a
+    );
+    assert_eq!(cached().len(), 1);
+    let depth_b = std::fs::read(frame(&pb, "b1").join("depth.exr")).unwrap();
+    assert_ne!(depth_b, depth_a, "the two ramps give the same depth");
+    let all = cached();
+    assert_eq!(all.len(), 2);
+    let entry_b = all.into_iter().find(|p| *p != entry_a).unwrap();
+    // The map really comes from the cache: with b's entry under a's key, a gets b's depth.
+    std::fs::copy(&entry_b, &entry_a).unwrap();
+    assert_eq!(
+        std::fs::read(frame(&pa, "a3").join("depth.exr")).unwrap(),
+        depth_b
+    );
+}

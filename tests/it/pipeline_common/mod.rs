@@ -66,6 +66,32 @@ pub fn setup(text: &str) -> tempfile::TempDir {
     d
 }
 
+/// `setup`, with the sequences of `copies` writable copies of the fixture instead of
+/// symlinks (files the test may damage or remove).
+pub fn setup_with_copies(text: &str, copies: &[&str]) -> tempfile::TempDir {
+    let d = setup(text);
+    for n in copies {
+        let dst = d.path().join("seqs").join(n);
+        std::fs::remove_file(&dst).unwrap();
+        copy_tree(&fixture_seq(), &dst);
+    }
+    d
+}
+
+/// Copy the folder `from` to `to` (created), files writable.
+pub fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        let t = to.join(p.file_name().unwrap());
+        if p.is_dir() {
+            copy_tree(&p, &t);
+        } else {
+            std::fs::write(&t, std::fs::read(&p).unwrap()).unwrap();
+        }
+    }
+}
+
 /// Run `snowkey generate r.toml ARGS` in `dir` with extra env; (success, stdout, stderr).
 pub fn run(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> (bool, String, String) {
     let mut c = Command::cargo_bin("snowkey").unwrap();
@@ -192,21 +218,9 @@ pub fn scene(name: &str, night: bool, seed: u64) -> PathBuf {
 /// `DIR/seqs/NAME`: a copy of a generated scene with the DSEC fixture's disparity maps
 /// added, so that a recipe with `depth = "dsec-disparity"` can use it as a DSEC background.
 pub fn add_scene_background(dir: &Path, scene: &Path, name: &str) {
-    fn copy(from: &Path, to: &Path) {
-        std::fs::create_dir_all(to).unwrap();
-        for e in std::fs::read_dir(from).unwrap() {
-            let p = e.unwrap().path();
-            let t = to.join(p.file_name().unwrap());
-            if p.is_dir() {
-                copy(&p, &t);
-            } else {
-                std::fs::copy(&p, &t).unwrap();
-            }
-        }
-    }
     let dst = dir.join("seqs").join(name);
-    copy(scene, &dst);
-    copy(&fixture_seq().join("disparity"), &dst.join("disparity"));
+    copy_tree(scene, &dst);
+    copy_tree(&fixture_seq().join("disparity"), &dst.join("disparity"));
 }
 
 /// The meta JSON of every sample under `root`, keyed by its path.
