@@ -1,5 +1,6 @@
 //! `snowkey convert` end to end: lossless chains between formats and bad input.
 
+use crate::rss_common::peak_rss_kb;
 use assert_cmd::Command;
 use snowkey::io::{read_all, OpenOptions};
 use snowkey::Events;
@@ -369,22 +370,6 @@ fn convert_csv_columns_header_and_time_unit() {
         "{err}"
     );
     assert!(!out.exists());
-}
-
-/// Peak RSS (kB) of `snowkey ARGS`, measured by `/usr/bin/time -f %M` around the child.
-fn peak_rss_kb(args: &[&std::ffi::OsStr]) -> u64 {
-    let out = std::process::Command::new("/usr/bin/time")
-        .args(["-f", "peak_rss_kb=%M"])
-        .arg(assert_cmd::cargo::cargo_bin("snowkey"))
-        .args(args)
-        .output()
-        .expect("/usr/bin/time (Debian package `time`)");
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{err}");
-    err.lines()
-        .find_map(|l| l.strip_prefix("peak_rss_kb="))
-        .and_then(|v| v.trim().parse().ok())
-        .unwrap_or_else(|| panic!("no peak RSS in {err}"))
 }
 
 /// Recordings are never read whole (docs/cli.md, convert: memory stays bounded): converting

@@ -55,6 +55,45 @@ rotation_deg = { uniform = { min = -5.0, max = 5.0 } }
 source = "dsec-disparity"
 "#;
 
+/// The demo's path on a tiny recipe: synthetic backgrounds (the scene generator, one
+/// 1-frame scene per split at 100 Hz: a few seconds), `[lighting] mode = "night"` followed
+/// by the scenes (`lighting = "lighting"`), known depth.
+pub const SYNTHETIC_NIGHT_RECIPE: &str = r#"version = 1
+name = "synthetic-night"
+seed = 5
+[splits.train]
+sequences = 1
+frames_per_sequence = 1
+[splits.test]
+sequences = 1
+frames_per_sequence = 1
+[background]
+source = "synthetic"
+[background.synthetic]
+scenes = { train = 1, test = 1 }
+frames = 1
+fps = 100.0
+exposure_us = 5000
+lighting = "lighting"
+[snow]
+source = "simulated"
+[snow.simulator]
+clips = { train = 1, test = 1 }
+width = 320
+height = 240
+duration_ms = 300
+flakes = 40.0
+[haze]
+A = { uniform = { min = 0.7, max = 1.0 } }
+beta = { uniform = { min = 0.6, max = 1.8 } }
+z_far_m = 100.0
+[lighting]
+mode = "night"
+night_A = { uniform = { min = 0.1, max = 0.3 } }
+[depth]
+source = "known"
+"#;
+
 /// A tempdir with the recipe and two DSEC-named symlinks to the fixture.
 pub fn setup(text: &str) -> tempfile::TempDir {
     let d = tempfile::tempdir().unwrap();
