@@ -19,7 +19,7 @@ DEMO_OUT ?= demo-out
 SNOWKEY_FIXTURES ?= $(firstword $(foreach d,$(CURDIR)/../shared/fixtures $(CURDIR)/../../shared/fixtures /work/shared/fixtures,$(if $(wildcard $(d)/README.md),$(abspath $(d)))))
 export SNOWKEY_FIXTURES
 
-.PHONY: setup apt venv build demo test test-slow test-cluster test-rust test-python test-python-pkg python lint bench bench-smoke fuzz clean models
+.PHONY: setup apt venv build demo test test-slow test-nodefault test-cluster test-rust test-python test-python-pkg python lint bench bench-smoke fuzz clean models
 
 setup: apt venv
 
@@ -75,6 +75,13 @@ test: lint test-rust test-python test-python-pkg
 SLOW_TESTS := pipeline_generate pipeline_dsec_layout cluster_kill
 test-slow: build models
 	ORT_DYLIB_PATH="$(ORT_LIB)" cargo test --release --test it -- --ignored $(addsuffix ::,$(SLOW_TESTS))
+
+# The `--no-default-features` build (Debian's libhdf5 1.10.8 instead of HDF5 2.2 from source;
+# docs/building.md) in its own target dir, and the HDF5 tests on it (finding 11's SIGFPE guard
+# included). A second build: not part of `make test`.
+test-nodefault: apt
+	cargo test --release -p snowkey --no-default-features --target-dir target/nodefault \
+	  --test it -- dsec_errors:: dsec_io:: dsec_inspect:: dsec_ms_to_idx::
 
 # A one-node SLURM cluster on this machine runs scripts/slurm_generate.sbatch (the job
 # script of docs/cluster.md) as a job array; merged shards == a single run (docs/cluster.md).

@@ -11,8 +11,6 @@ earlier window winning (docs/dataset.md), checked against the per-sample parts.
 """
 import json
 import math
-import os
-import pathlib
 
 import h5py
 import hdf5plugin  # noqa: F401  (registers the Blosc filter)
@@ -22,44 +20,10 @@ from PIL import Image
 
 import conftest
 
-RECIPE = """version = 1
-name = "dsec-layout"
-seed = 11
-[splits.train]
-sequences = 1
-frames_per_sequence = 3
-[splits.test]
-sequences = 1
-frames_per_sequence = 2
-[background]
-source = "dsec"
-root = "seqs"
-[background.sequences]
-train = ["zurich_synth_00_a"]
-test = ["zurich_synth_00_b"]
-[snow]
-source = "simulated"
-[snow.simulator]
-clips = { train = 1, test = 1 }
-width = 320
-height = 240
-duration_ms = 400
-flakes = 40.0
-[sampling]
-window = "fixed"
-window_ms = 80.0
-[depth]
-source = "dsec-disparity"
-[output]
-layout = "dsec"
-"""
-
-
-def fixture_seq():
-    for root in [conftest.FIXTURES, os.environ.get("SNOWKEY_FIXTURES"), "/work/shared/fixtures"]:
-        if root and (pathlib.Path(root) / "dsec" / "zurich_synth_00_a").is_dir():
-            return pathlib.Path(root) / "dsec" / "zurich_synth_00_a"
-    pytest.fail("DSEC fixture dsec/zurich_synth_00_a not found; set SNOWKEY_FIXTURES")
+RECIPE = conftest.fixture_recipe(
+    "dsec-layout", 11, (1, 3), (1, 2), 400,
+    extra='[sampling]\nwindow = "fixed"\nwindow_ms = 80.0\n[output]\nlayout = "dsec"\n',
+)
 
 
 # The same recipe with the default sampling windows (`[t0, t0 + max(exposure, 10 ms))`).
@@ -71,7 +35,7 @@ def generate(tmp_path_factory, recipe):
     d = tmp_path_factory.mktemp("dsec_layout")
     (d / "seqs").mkdir()
     for n in ["zurich_synth_00_a", "zurich_synth_00_b"]:
-        (d / "seqs" / n).symlink_to(fixture_seq())
+        (d / "seqs" / n).symlink_to(conftest.fixture_seq())
     (d / "r.toml").write_text(recipe)
     conftest.run_snowkey("generate", d / "r.toml", "--out", d / "out", "--no-stats", cwd=d)
     return d / "out"

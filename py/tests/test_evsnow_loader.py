@@ -8,7 +8,6 @@ masks and haze.A / haze.beta in the meta JSON.
 """
 import json
 import os
-import pathlib
 
 import h5py
 import numpy as np
@@ -21,43 +20,7 @@ B = 10
 H, W = 480, 640
 
 
-def fixture_seq():
-    """The DSEC fixture: conftest.FIXTURES, else SNOWKEY_FIXTURES, else /work/shared/fixtures.
-
-    conftest.FIXTURES resolves one level short from a worktree (/work/wt/shared), hence the
-    fallbacks; a missing fixture fails the test instead of skipping it.
-    """
-    for root in [conftest.FIXTURES, os.environ.get("SNOWKEY_FIXTURES"), "/work/shared/fixtures"]:
-        if root and (pathlib.Path(root) / "dsec" / "zurich_synth_00_a").is_dir():
-            return pathlib.Path(root) / "dsec" / "zurich_synth_00_a"
-    pytest.fail("DSEC fixture dsec/zurich_synth_00_a not found; set SNOWKEY_FIXTURES")
-
-RECIPE = """version = 1
-name = "evsnow-loader"
-seed = 5
-[splits.train]
-sequences = 1
-frames_per_sequence = 2
-[splits.test]
-sequences = 1
-frames_per_sequence = 1
-[background]
-source = "dsec"
-root = "seqs"
-[background.sequences]
-train = ["zurich_synth_00_a"]
-test = ["zurich_synth_00_b"]
-[snow]
-source = "simulated"
-[snow.simulator]
-clips = { train = 1, test = 1 }
-width = 320
-height = 240
-duration_ms = 300
-flakes = 40.0
-[depth]
-source = "dsec-disparity"
-"""
+RECIPE = conftest.fixture_recipe("evsnow-loader", 5, (1, 2), (1, 1), 300)
 
 
 def evsnow_voxel(x, y, t, p):
@@ -86,7 +49,7 @@ def evsnow_voxel(x, y, t, p):
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
-    seq = fixture_seq()
+    seq = conftest.fixture_seq()
     d = tmp_path_factory.mktemp("evsnow")
     (d / "seqs").mkdir()
     for n in ["zurich_synth_00_a", "zurich_synth_00_b"]:

@@ -1,31 +1,10 @@
 //! Bad DSEC input: every case gives an error naming the file and the object, a non-zero
 //! exit from `snowkey inspect`, and no panic.
 
-use crate::dsec_common::fixture_seq;
-use assert_cmd::Command;
+use crate::dsec_common::{fixture_seq, inspect_fails, inspect_json};
 use snowkey::io::dsec::{DsecEventFile, DsecSequence};
 use snowkey::Micros;
 use std::path::{Path, PathBuf};
-
-/// Run `snowkey inspect PATH`, expect exit code 1 and return stderr.
-fn inspect_fails(path: &Path) -> String {
-    let out = Command::cargo_bin("snowkey")
-        .unwrap()
-        .args(["inspect", "--json"])
-        .arg(path)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert_eq!(out.status.code(), Some(1), "stderr: {err}");
-    assert!(out.stdout.is_empty(), "no partial output on stdout");
-    assert!(!err.contains("panicked"), "{err}");
-    // docs/dsec-io.md: every error starts with the file.
-    assert!(
-        err.starts_with(&format!("error: {}", path.display())),
-        "error starts with the file: {err}"
-    );
-    err
-}
 
 struct Craft {
     x: Vec<i64>,
@@ -378,17 +357,7 @@ fn written_file_is_released_while_another_is_open() {
     let mut w = snowkey::io::dsec::DsecWriter::create(&p, Default::default()).unwrap();
     w.write(&ev, None).unwrap();
     w.finish().unwrap();
-    let out = Command::cargo_bin("snowkey")
-        .unwrap()
-        .args(["inspect", "--json"])
-        .arg(&p)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    inspect_json(&p);
     drop(keep);
 }
 
@@ -509,10 +478,12 @@ fn zero_chunk_dimension_is_refused_not_a_crash() {
             e.contains("`events/t`") && e.contains("bad dimensions for chunked storage"),
             "{e}"
         );
+    } else if hdf5::library_version() < (1, 12, 0) {
+        // Debian's 1.10.8 divides by the zero: the guard's error (exit 1, starts with the file).
+        assert!(e.contains("crashed (SIGFPE) reading a corrupt file"), "{e}");
     } else {
         assert!(
-            e.contains("`events/t`") && e.contains("bad dimensions for chunked storage")
-                || e.contains("crashed (SIGFPE) reading a corrupt file"),
+            e.contains("`events/t`") && e.contains("bad dimensions for chunked storage"),
             "{e}"
         );
     }

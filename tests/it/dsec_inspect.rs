@@ -1,26 +1,11 @@
 //! `snowkey inspect` on the shared DSEC fixture (every figure of its expected JSON) and on
 //! files written by snowkey.
 
-use crate::dsec_common::{expected, fixture_seq};
+use crate::dsec_common::{expected, fixture_seq, inspect_json};
 use assert_cmd::Command;
 use snowkey::io::dsec::{DsecWriteOptions, DsecWriter};
 use snowkey::io::evsnow_h5::write_evsnow_h5;
 use snowkey::Events;
-
-fn inspect_json(path: &std::path::Path) -> serde_json::Value {
-    let out = Command::cargo_bin("snowkey")
-        .unwrap()
-        .args(["inspect", "--json"])
-        .arg(path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("one JSON object")
-}
 
 fn assert_matches_expected(got: &serde_json::Value) {
     let exp = expected();

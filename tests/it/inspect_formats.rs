@@ -1,6 +1,6 @@
 //! `snowkey inspect` on non-HDF5 event files goes through the format dispatch.
 
-use assert_cmd::Command;
+use crate::dsec_common::{inspect_fails, inspect_json};
 use std::path::PathBuf;
 
 fn prophesee(name: &str) -> PathBuf {
@@ -18,18 +18,7 @@ fn expected(name: &str) -> serde_json::Value {
 #[test]
 fn inspect_raw_fixtures_match_expected_figures() {
     for (name, w, h) in [("evk3_gen41_evt3", 1280, 720), ("fx3_gen3_evt2", 640, 480)] {
-        let out = Command::cargo_bin("snowkey")
-            .unwrap()
-            .args(["inspect", "--json"])
-            .arg(prophesee(&format!("{name}.raw")))
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let got: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let got = inspect_json(&prophesee(&format!("{name}.raw")));
         let exp = expected(name);
         for key in ["events", "t_first", "t_last"] {
             assert_eq!(got[key], exp[key], "{name}: {key}");
@@ -44,12 +33,5 @@ fn inspect_unknown_file_fails_naming_it() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("junk.bin");
     std::fs::write(&p, [0u8, 159, 146, 150, 1, 2, 3]).unwrap();
-    let out = Command::cargo_bin("snowkey")
-        .unwrap()
-        .arg("inspect")
-        .arg(&p)
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("junk.bin"));
+    inspect_fails(&p);
 }

@@ -5,7 +5,6 @@
 
 use crate::pipeline_common::*;
 
-use assert_cmd::Command;
 use snowkey::dataset::dsec;
 use snowkey::io::dsec::DsecEventFile;
 use snowkey::io::evsnow_h5::EvsnowH5Reader;
@@ -75,14 +74,7 @@ fn dsec_layout_is_identical_for_jobs_and_shards_and_inspectable() {
     // `snowkey inspect` reads each sequence folder as a DSEC sequence.
     let mut past_last = 0;
     for dir in seq_dirs(&j1) {
-        let o = Command::cargo_bin("snowkey")
-            .unwrap()
-            .args(["inspect", "--json"])
-            .arg(&dir)
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let r = crate::dsec_common::inspect_json(&dir);
         let rec: serde_json::Value =
             serde_json::from_slice(&std::fs::read(dir.join("sequence.json")).unwrap()).unwrap();
         assert_eq!(r["format"], "dsec-sequence");

@@ -4,6 +4,7 @@
 //! warns once per background; the `[background.lighting]` table wins over `auto`; bad
 //! lighting keys fail validation with `file:line:col`.
 
+use crate::dsec_common::inspect_json;
 use crate::pipeline_common::*;
 use assert_cmd::Command;
 use serde_json::Value;
@@ -30,17 +31,6 @@ fn night_setup(text: &str) -> tempfile::TempDir {
     let d = setup(text);
     add_scene_background(d.path(), &scene("night_s2", true, 2), NIGHT);
     d
-}
-
-fn inspect_json(p: &Path) -> Value {
-    let o = Command::cargo_bin("snowkey")
-        .unwrap()
-        .args(["inspect", "--json"])
-        .arg(p)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    serde_json::from_slice(&o.stdout).unwrap()
 }
 
 #[test]

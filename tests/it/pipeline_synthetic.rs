@@ -20,7 +20,7 @@ fn upper_half_median_luma(img: &images::Rgb) -> f64 {
 #[test]
 fn synthetic_night_backgrounds_with_known_depth_generate_as_documented() {
     let d = tempfile::tempdir().unwrap();
-    std::fs::write(d.path().join("r.toml"), SYNTHETIC_NIGHT_RECIPE).unwrap();
+    std::fs::write(d.path().join("r.toml"), synthetic_night_recipe()).unwrap();
     let out = ok(d.path(), &["--out", "o", "--no-stats", "--jobs", "2"]);
     assert!(out.contains("2 generated"), "{out}");
     let o = d.path().join("o");

@@ -88,15 +88,7 @@ fn simulate_scene_writes_the_documented_sequence_and_needs_force_to_replace_it()
         assert_eq!((z.width, z.height), (640, 480));
     }
     // `inspect` reads it as a DSEC sequence with the same figures.
-    let o = Command::cargo_bin("snowkey")
-        .unwrap()
-        .arg("inspect")
-        .arg(&seq)
-        .arg("--json")
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let j = crate::dsec_common::inspect_json(&seq);
     assert_eq!(j["format"], "dsec-sequence", "{j}");
     assert_eq!(j["events"], ev.len() as u64);
     assert_eq!(j["t_first"], ev.t[0]);

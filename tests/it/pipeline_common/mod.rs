@@ -24,41 +24,18 @@ pub fn fixture_seq() -> PathBuf {
         .unwrap_or_else(|| panic!("DSEC fixture not found under {roots:?}; set SNOWKEY_FIXTURES"))
 }
 
-pub const RECIPE: &str = r#"version = 1
-name = "fixture"
-seed = 3
-[splits.train]
-sequences = 2
-frames_per_sequence = 2
-[splits.test]
-sequences = 1
-frames_per_sequence = 2
-[background]
-source = "dsec"
-root = "seqs"
-[background.sequences]
-train = ["zurich_synth_00_a"]
-test = ["zurich_synth_00_b"]
-[snow]
-source = "simulated"
-[snow.simulator]
-clips = { train = 1, test = 1 }
-width = 320
-height = 240
-duration_ms = 300
-flakes = 40.0
-[augment]
-density = { choice = { values = [1, 2] } }
-speed = { uniform = { min = 0.8, max = 1.2 } }
-rotation_deg = { uniform = { min = -5.0, max = 5.0 } }
-[depth]
-source = "dsec-disparity"
-"#;
+/// The fixture recipe (tests/data/fixture_recipe.toml, shared with the Python suite's
+/// `conftest.fixture_recipe`): the DSEC fixture as train and test background, simulated
+/// snow, disparity depth, 6 samples.
+pub const RECIPE: &str = include_str!("../../data/fixture_recipe.toml");
 
 /// The demo's path on a tiny recipe: synthetic backgrounds (the scene generator, one
 /// 1-frame scene per split at 100 Hz: a few seconds), `[lighting] mode = "night"` followed
-/// by the scenes (`lighting = "lighting"`), known depth.
-pub const SYNTHETIC_NIGHT_RECIPE: &str = r#"version = 1
+/// by the scenes (`lighting = "lighting"`), known depth; [`RECIPE`]'s simulated snow.
+pub fn synthetic_night_recipe() -> String {
+    let snow = &RECIPE[RECIPE.find("[snow]").unwrap()..RECIPE.find("[augment]").unwrap()];
+    format!(
+        r#"version = 1
 name = "synthetic-night"
 seed = 5
 [splits.train]
@@ -70,29 +47,23 @@ frames_per_sequence = 1
 [background]
 source = "synthetic"
 [background.synthetic]
-scenes = { train = 1, test = 1 }
+scenes = {{ train = 1, test = 1 }}
 frames = 1
 fps = 100.0
 exposure_us = 5000
 lighting = "lighting"
-[snow]
-source = "simulated"
-[snow.simulator]
-clips = { train = 1, test = 1 }
-width = 320
-height = 240
-duration_ms = 300
-flakes = 40.0
-[haze]
-A = { uniform = { min = 0.7, max = 1.0 } }
-beta = { uniform = { min = 0.6, max = 1.8 } }
+{snow}[haze]
+A = {{ uniform = {{ min = 0.7, max = 1.0 }} }}
+beta = {{ uniform = {{ min = 0.6, max = 1.8 }} }}
 z_far_m = 100.0
 [lighting]
 mode = "night"
-night_A = { uniform = { min = 0.1, max = 0.3 } }
+night_A = {{ uniform = {{ min = 0.1, max = 0.3 }} }}
 [depth]
 source = "known"
-"#;
+"#
+    )
+}
 
 /// A tempdir with the recipe and two DSEC-named symlinks to the fixture.
 pub fn setup(text: &str) -> tempfile::TempDir {
