@@ -160,8 +160,8 @@ fn frame_calib_warps_a_1440x1080_frame_and_depth_cache_serves_the_map() {
         for y in 0..h1 {
             for x in 0..w1 {
                 let v = f(x as f64, y as f64);
-                for c in 0..3 {
-                    img.planes[c][y * w1 + x] = v[c];
+                for (plane, v) in img.planes.iter_mut().zip(v) {
+                    plane[y * w1 + x] = v;
                 }
             }
         }
@@ -228,8 +228,8 @@ fn frame_calib_warps_a_1440x1080_frame_and_depth_cache_serves_the_map() {
             }
             inside += 1;
             let want = fa(x, y);
-            for c in 0..3 {
-                let e = images::to_u8(want[c]);
+            for (c, want) in want.iter().enumerate() {
+                let e = images::to_u8(*want);
                 assert!(
                     got(c).abs_diff(e) <= 1,
                     "({u}, {v}) channel {c}: {} vs {e}",

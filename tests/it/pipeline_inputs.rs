@@ -101,9 +101,10 @@ fn a_corrupt_or_vanished_input_fails_only_its_sample_and_names_the_file() {
         if k == "manifest.json" {
             continue;
         }
+        let of_failed = |seq: &str, name: &str| k.contains(seq) && k.contains(name);
         assert!(
-            !(k.contains("zurich_synth_00_b_s000/") && k.contains("000002"))
-                && !(k.contains("zurich_synth_00_a_s001/") && k.contains("000004")),
+            !of_failed("zurich_synth_00_b_s000/", "000002")
+                && !of_failed("zurich_synth_00_a_s001/", "000004"),
             "a file of a failed sample: {k}"
         );
         assert!(full.get(k) == Some(v), "{k} differs from the clean run");

@@ -76,7 +76,7 @@ fn simulate_scene_writes_the_documented_sequence_and_needs_force_to_replace_it()
         .map(|l| l.split(',').map(|v| v.trim().parse().unwrap()).collect())
         .collect();
     assert_eq!(exp, [[7_007_500, 7_012_500], [7_027_500, 7_032_500]]);
-    let f = DsecEventFile::open(&seq.join("events/left/events.h5")).unwrap();
+    let f = DsecEventFile::open(seq.join("events/left/events.h5")).unwrap();
     assert_eq!(f.t_offset(), 7_000_000);
     let ev = f.read_range(0, f.len()).unwrap();
     assert!(ev.len() > 1000, "{} events", ev.len());
