@@ -24,36 +24,46 @@ pub fn fixture_seq() -> PathBuf {
         .unwrap_or_else(|| panic!("DSEC fixture not found under {roots:?}; set SNOWKEY_FIXTURES"))
 }
 
-pub const RECIPE: &str = r#"version = 1
-name = "fixture"
-seed = 3
+/// The fixture recipe (tests/data/fixture_recipe.toml, shared with the Python suite's
+/// `conftest.fixture_recipe`): the DSEC fixture as train and test background, simulated
+/// snow, disparity depth, 6 samples.
+pub const RECIPE: &str = include_str!("../../data/fixture_recipe.toml");
+
+/// The demo's path on a tiny recipe: synthetic backgrounds (the scene generator, one
+/// 1-frame scene per split at 100 Hz: a few seconds), `[lighting] mode = "night"` followed
+/// by the scenes (`lighting = "lighting"`), known depth; [`RECIPE`]'s simulated snow.
+pub fn synthetic_night_recipe() -> String {
+    let snow = &RECIPE[RECIPE.find("[snow]").unwrap()..RECIPE.find("[augment]").unwrap()];
+    format!(
+        r#"version = 1
+name = "synthetic-night"
+seed = 5
 [splits.train]
-sequences = 2
-frames_per_sequence = 2
+sequences = 1
+frames_per_sequence = 1
 [splits.test]
 sequences = 1
-frames_per_sequence = 2
+frames_per_sequence = 1
 [background]
-source = "dsec"
-root = "seqs"
-[background.sequences]
-train = ["zurich_synth_00_a"]
-test = ["zurich_synth_00_b"]
-[snow]
-source = "simulated"
-[snow.simulator]
-clips = { train = 1, test = 1 }
-width = 320
-height = 240
-duration_ms = 300
-flakes = 40.0
-[augment]
-density = { choice = { values = [1, 2] } }
-speed = { uniform = { min = 0.8, max = 1.2 } }
-rotation_deg = { uniform = { min = -5.0, max = 5.0 } }
+source = "synthetic"
+[background.synthetic]
+scenes = {{ train = 1, test = 1 }}
+frames = 1
+fps = 100.0
+exposure_us = 5000
+lighting = "lighting"
+{snow}[haze]
+A = {{ uniform = {{ min = 0.7, max = 1.0 }} }}
+beta = {{ uniform = {{ min = 0.6, max = 1.8 }} }}
+z_far_m = 100.0
+[lighting]
+mode = "night"
+night_A = {{ uniform = {{ min = 0.1, max = 0.3 }} }}
 [depth]
-source = "dsec-disparity"
-"#;
+source = "known"
+"#
+    )
+}
 
 /// A tempdir with the recipe and two DSEC-named symlinks to the fixture.
 pub fn setup(text: &str) -> tempfile::TempDir {
@@ -64,6 +74,32 @@ pub fn setup(text: &str) -> tempfile::TempDir {
     }
     std::fs::write(d.path().join("r.toml"), text).unwrap();
     d
+}
+
+/// `setup`, with the sequences of `copies` writable copies of the fixture instead of
+/// symlinks (files the test may damage or remove).
+pub fn setup_with_copies(text: &str, copies: &[&str]) -> tempfile::TempDir {
+    let d = setup(text);
+    for n in copies {
+        let dst = d.path().join("seqs").join(n);
+        std::fs::remove_file(&dst).unwrap();
+        copy_tree(&fixture_seq(), &dst);
+    }
+    d
+}
+
+/// Copy the folder `from` to `to` (created), files writable.
+pub fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        let t = to.join(p.file_name().unwrap());
+        if p.is_dir() {
+            copy_tree(&p, &t);
+        } else {
+            std::fs::write(&t, std::fs::read(&p).unwrap()).unwrap();
+        }
+    }
 }
 
 /// Run `snowkey generate r.toml ARGS` in `dir` with extra env; (success, stdout, stderr).
@@ -192,21 +228,9 @@ pub fn scene(name: &str, night: bool, seed: u64) -> PathBuf {
 /// `DIR/seqs/NAME`: a copy of a generated scene with the DSEC fixture's disparity maps
 /// added, so that a recipe with `depth = "dsec-disparity"` can use it as a DSEC background.
 pub fn add_scene_background(dir: &Path, scene: &Path, name: &str) {
-    fn copy(from: &Path, to: &Path) {
-        std::fs::create_dir_all(to).unwrap();
-        for e in std::fs::read_dir(from).unwrap() {
-            let p = e.unwrap().path();
-            let t = to.join(p.file_name().unwrap());
-            if p.is_dir() {
-                copy(&p, &t);
-            } else {
-                std::fs::copy(&p, &t).unwrap();
-            }
-        }
-    }
     let dst = dir.join("seqs").join(name);
-    copy(scene, &dst);
-    copy(&fixture_seq().join("disparity"), &dst.join("disparity"));
+    copy_tree(scene, &dst);
+    copy_tree(&fixture_seq().join("disparity"), &dst.join("disparity"));
 }
 
 /// The meta JSON of every sample under `root`, keyed by its path.
