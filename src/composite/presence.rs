@@ -73,8 +73,9 @@ pub struct SnowTrack {
     width: usize,
     m: i64,
     w: i64,
-    /// Per pixel: global index of the latest ON since the pixel's previous OFF.
-    pending: Vec<u64>,
+    /// Per pixel: global indices of the latest and of the first ON since the pixel's
+    /// previous OFF (`[NONE, NONE]` when none), side by side in one cache line.
+    pending: Vec<[u64; 2]>,
     base: u64,
     pub(crate) x: Vec<u16>,
     pub(crate) y: Vec<u16>,
@@ -96,7 +97,7 @@ impl SnowTrack {
             width: size.width as usize,
             m: params.max_occlusion.0,
             w: params.overlap_window.0,
-            pending: vec![NONE; size.pixels()],
+            pending: vec![[NONE; 2]; size.pixels()],
             base: 0,
             x: Vec::with_capacity(capacity),
             y: Vec::with_capacity(capacity),
@@ -109,7 +110,7 @@ impl SnowTrack {
 
     /// Forget every event (back to the state of [`SnowTrack::new`], capacity kept).
     pub fn reset(&mut self) {
-        self.pending.fill(NONE);
+        self.pending.fill([NONE; 2]);
         self.base = 0;
         self.x.clear();
         self.y.clear();
@@ -260,7 +261,7 @@ struct Pairing<'a> {
     width: usize,
     m: i64,
     base: u64,
-    pending: &'a mut [u64],
+    pending: &'a mut [[u64; 2]],
     x: &'a [u16],
     y: &'a [u16],
     t: &'a [i64],
@@ -282,28 +283,42 @@ impl Pairing<'_> {
         let g = self.base + i as u64;
         let t = self.t[i];
         let px = self.pixel(i);
+        let slot = &mut self.pending[px];
         if self.p[i] != 0 {
-            let k = std::mem::replace(&mut self.pending[px], g);
+            let [k, first] = *slot;
             if k != NONE && k >= self.base {
                 // Held events number at most MAX_HELD, so the distance fits.
                 self.prev[i] = (g - k) as u32;
+                *slot = [g, first];
+            } else {
+                // A new chain (or one whose earlier ONs were evicted: older than any OFF
+                // to come - m, so never chosen).
+                *slot = [g, g];
             }
         } else {
-            let k = std::mem::replace(&mut self.pending[px], NONE);
-            if let Some(j) = self.first_on_within(k, t) {
+            let [k, first] = std::mem::replace(slot, [NONE; 2]);
+            if let Some(j) = self.first_on_within(k, first, t) {
                 let e = &mut self.end[j];
                 *e = (*e).max(t);
             }
         }
     }
 
-    /// Walk back from the latest pending ON `k` (global): the local position of the first
-    /// ON with `t_off - t_k <= m`. ONs older than the held prefix are older than `t_off - m`
-    /// (see `evict_before`).
+    /// The local position of the first pending ON with `t_off - t_k <= m`, from the
+    /// latest pending ON `k` and the first one `first` (global). Usually the first is
+    /// within `m` (a flake's ONs and OFFs at a pixel are close in time), so the chain is
+    /// not walked; otherwise walk back from `k` while the ONs stay within `m`. ONs older
+    /// than the held prefix are older than `t_off - m` (see `evict_before`).
     #[inline]
-    fn first_on_within(&self, k: u64, t_off: i64) -> Option<usize> {
+    fn first_on_within(&self, k: u64, first: u64, t_off: i64) -> Option<usize> {
         if k == NONE || k < self.base {
             return None;
+        }
+        if first >= self.base {
+            let f = (first - self.base) as usize;
+            if t_off - self.t[f] <= self.m {
+                return Some(f);
+            }
         }
         let mut j = (k - self.base) as usize;
         if t_off - self.t[j] > self.m {
