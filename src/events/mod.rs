@@ -4,9 +4,11 @@
 
 mod merge;
 pub mod pages;
+mod summary;
 mod units;
 
 pub use merge::{kmerge, kmerge_by_index};
+pub use summary::{EventSummary, Tally};
 pub use units::{Micros, SensorSize};
 
 use thiserror::Error;

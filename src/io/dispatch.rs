@@ -435,6 +435,9 @@ impl EventSource for WithNotes {
     fn next_batch_into(&mut self, max: usize, out: &mut Events) -> Result<bool, IoError> {
         self.inner.next_batch_into(max, out)
     }
+    fn summarize_rest(&mut self) -> Result<crate::events::EventSummary, IoError> {
+        self.inner.summarize_rest()
+    }
     fn dropped(&self) -> u64 {
         self.inner.dropped()
     }

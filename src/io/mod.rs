@@ -101,6 +101,17 @@ pub trait EventSource: Send {
     fn report(&self) -> DecodeReport {
         DecodeReport::default()
     }
+    /// Counts and sums of the events not yet handed out, consuming them (`snowkey
+    /// inspect`). Sources that can count without storing events (the parallel RAW
+    /// readers) override it; the result is the same as adding every batch.
+    fn summarize_rest(&mut self) -> Result<crate::events::EventSummary, IoError> {
+        let mut s = crate::events::EventSummary::default();
+        let mut b = Events::new();
+        while self.next_batch_into(1 << 20, &mut b)? {
+            s.add(&b);
+        }
+        Ok(s)
+    }
 }
 
 /// A streaming event writer. Call [`EventSink::write`] with time-sorted batches, then

@@ -19,6 +19,7 @@ mod composite_props;
 mod composite_reference;
 mod decode_cli;
 mod decode_fixtures;
+mod decode_parallel;
 mod decode_roundtrip;
 mod dsec_errors;
 mod dsec_inspect;

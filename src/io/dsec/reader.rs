@@ -520,41 +520,9 @@ impl DsecEventFile {
 }
 
 /// Counts and sums from a full pass over a stream ([`DsecEventFile::scan`]).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct DsecSummary {
-    pub events: u64,
-    pub on: u64,
-    pub off: u64,
-    pub max_x: Option<u16>,
-    pub max_y: Option<u16>,
-    pub sum_x: u64,
-    pub sum_y: u64,
-    /// Sum of absolute times (µs).
-    pub sum_t: i128,
-    pub t_first: Option<i64>,
-    pub t_last: Option<i64>,
-}
+pub use crate::events::EventSummary as DsecSummary;
 
 impl DsecSummary {
-    /// Add a batch.
-    pub fn add(&mut self, ev: &Events) {
-        if self.t_first.is_none() {
-            self.t_first = ev.t.first().copied();
-        }
-        if let Some(&l) = ev.t.last() {
-            self.t_last = Some(l);
-        }
-        self.events += ev.len() as u64;
-        let on = ev.p.iter().map(|&v| v as u64).sum::<u64>();
-        self.on += on;
-        self.off += ev.len() as u64 - on;
-        self.max_x = self.max_x.max(ev.x.iter().copied().max());
-        self.max_y = self.max_y.max(ev.y.iter().copied().max());
-        self.sum_x += ev.x.iter().map(|&v| v as u64).sum::<u64>();
-        self.sum_y += ev.y.iter().map(|&v| v as u64).sum::<u64>();
-        self.sum_t += ev.t.iter().map(|&v| v as i128).sum::<i128>();
-    }
-
     /// 640 x 480 (DSEC), grown to hold every event if the data exceed it.
     pub fn sensor_size(&self) -> SensorSize {
         grow_to_fit(DSEC_SENSOR, self.max_x, self.max_y)

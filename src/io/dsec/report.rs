@@ -106,12 +106,7 @@ impl InspectReport {
 /// Summarise any [`EventSource`] by streaming it (bounded memory). `base` is the size the
 /// source declares, if any.
 pub fn summarize_source(src: &mut dyn EventSource) -> Result<DsecSummary, IoError> {
-    let mut s = DsecSummary::default();
-    let mut b = crate::events::Events::new();
-    while src.next_batch_into(1 << 20, &mut b)? {
-        s.add(&b);
-    }
-    Ok(s)
+    src.summarize_rest()
 }
 
 /// Report on a DSEC `events.h5`.

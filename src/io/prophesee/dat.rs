@@ -3,7 +3,7 @@
 //! `y` bits 14–27, `p` bits 28–31. Also a writer.
 
 use super::raw::WordDecoder;
-use super::spare::{with_spare, Spare};
+use super::spare::{with_spare, Put, Spare};
 use crate::events::{Events, SensorSize};
 use crate::io::DecodeReport;
 

@@ -2,8 +2,8 @@
 //! and a small encoder (used by tests, benchmarks and `snowkey convert --to evt2`).
 
 use super::raw::WordDecoder;
-use super::spare::{with_spare, Spare};
-use crate::events::{Events, SensorSize};
+use super::spare::{with_spare, Put};
+use crate::events::{Events, SensorSize, Tally};
 use crate::io::DecodeReport;
 
 /// `t_high` is 28 bits of `t >> 6`: the 34-bit time rolls over every 2^34 µs (~4.8 h).
@@ -45,8 +45,41 @@ impl Evt2Decoder {
         }
     }
 
+    /// [`Evt2Decoder::decode`] into a running summary instead of event arrays.
+    pub fn tally(&mut self, bytes: &[u8], out: &mut Tally) {
+        self.decode_chunk(&bytes[..bytes.len() & !3], out);
+    }
+
+    /// Resynchronise a decoder started in the middle of a stream (see `prophesee::par`):
+    /// take the words of `bytes` up to and including the first TIME_HIGH, after which the
+    /// state is that of a decoder that read the stream from its start, except for the
+    /// count of rollovers. Returns the number of bytes taken when the TIME_HIGH is in
+    /// `bytes`.
+    pub(crate) fn sync(&mut self, bytes: &[u8]) -> Option<usize> {
+        let i = bytes.chunks_exact(4).position(|c| (c[3] >> 4) == 0x8)?;
+        let w = u32::from_le_bytes([
+            bytes[4 * i],
+            bytes[4 * i + 1],
+            bytes[4 * i + 2],
+            bytes[4 * i + 3],
+        ]);
+        self.time_high(w & 0x0FFF_FFFF);
+        Some(4 * i + 4)
+    }
+
+    /// Rollovers counted so far.
+    pub(crate) fn loops(&self) -> i64 {
+        self.loops
+    }
+
+    /// Count `n` more rollovers (times move by `n * 2^34` µs).
+    pub(crate) fn add_loops(&mut self, n: i64) {
+        self.loops += n;
+        self.time_base += n * TIME_RANGE;
+    }
+
     #[inline(always)]
-    fn decode_chunk(&mut self, bytes: &[u8], out: &mut Spare<'_>) {
+    fn decode_chunk<S: Put>(&mut self, bytes: &[u8], out: &mut S) {
         for c in bytes.chunks_exact(4) {
             let w = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
             match w >> 28 {

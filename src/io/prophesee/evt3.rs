@@ -3,8 +3,8 @@
 //! State carries across calls, so a stream can be fed in blocks of any even length.
 
 use super::raw::WordDecoder;
-use super::spare::{with_spare, Spare};
-use crate::events::{Events, SensorSize};
+use super::spare::{with_spare, Discard, Put};
+use crate::events::{Events, SensorSize, Tally};
 use crate::io::DecodeReport;
 
 const TIME_HIGH_RANGE: i64 = 1 << 24;
@@ -26,6 +26,8 @@ pub struct Evt3Decoder {
     y_inside: bool,
     base_x: u32,
     pol: u8,
+    /// What [`Evt3Decoder::sync`] has seen (bits: time high, row, vector base).
+    synced: u8,
     report: DecodeReport,
 }
 
@@ -46,6 +48,7 @@ impl Evt3Decoder {
             y_inside: 0 < size.height,
             base_x: 0,
             pol: 0,
+            synced: 0,
             report: DecodeReport::default(),
         }
     }
@@ -53,73 +56,130 @@ impl Evt3Decoder {
     /// Decode whole words of `bytes` (a trailing odd byte is ignored: the caller carries
     /// it to the next block), appending events to `out`.
     pub fn decode(&mut self, bytes: &[u8], out: &mut Events) {
-        let mut bytes = &bytes[..bytes.len() & !1];
-        if !self.started {
-            let words = bytes.len() / 2;
-            match bytes.chunks_exact(2).position(|c| (c[1] >> 4) == 0x8) {
-                Some(i) => {
-                    self.report.skipped_before_time += i as u64;
-                    self.started = true;
-                    let w = u16::from_le_bytes([bytes[2 * i], bytes[2 * i + 1]]);
-                    self.time_high = (w & 0xFFF) as u32;
-                    self.time_base = (self.time_high as i64) << 12;
-                    self.t = self.time_base;
-                    bytes = &bytes[2 * i + 2..];
-                }
-                None => {
-                    self.report.skipped_before_time += words as u64;
-                    return;
-                }
-            }
-        }
+        let bytes = self.start(&bytes[..bytes.len() & !1]);
         for chunk in bytes.chunks(2 * CHUNK_WORDS) {
             with_spare(out, 12 * (chunk.len() / 2), |s| self.decode_chunk(chunk, s));
         }
     }
 
-    #[inline(always)]
-    fn decode_chunk(&mut self, bytes: &[u8], out: &mut Spare<'_>) {
-        for c in bytes.chunks_exact(2) {
-            let w = u16::from_le_bytes([c[0], c[1]]);
-            match w >> 12 {
-                0x0 => {
-                    let y = w & 0x7FF;
-                    self.y = y;
-                    self.y_inside = (y as u32) < self.height;
-                }
-                0x2 => {
-                    let x = w & 0x7FF;
-                    let p = ((w >> 11) & 1) as u8;
-                    if self.y_inside && (x as u32) < self.width {
-                        out.put(x, self.y, self.t, p);
-                    } else {
-                        self.report.dropped_outside += 1;
-                    }
-                }
-                0x3 => {
-                    self.base_x = (w & 0x7FF) as u32;
-                    self.pol = ((w >> 11) & 1) as u8;
-                }
-                0x4 => self.vector((w & 0xFFF) as u32, 12, out),
-                0x5 => self.vector((w & 0xFF) as u32, 8, out),
-                0x6 => self.t = self.time_base | (w & 0xFFF) as i64,
-                0x8 => self.time_high((w & 0xFFF) as u32),
-                0xA => self.report.triggers += 1,
-                _ => {}
+    /// [`Evt3Decoder::decode`] into a running summary instead of event arrays.
+    pub fn tally(&mut self, bytes: &[u8], out: &mut Tally) {
+        let bytes = self.start(&bytes[..bytes.len() & !1]);
+        self.decode_chunk(bytes, out);
+    }
+
+    /// Before the first TIME_HIGH: skip (and count) the words before it, take it, and
+    /// return the words after it.
+    fn start<'b>(&mut self, bytes: &'b [u8]) -> &'b [u8] {
+        if self.started {
+            return bytes;
+        }
+        match bytes.chunks_exact(2).position(|c| (c[1] >> 4) == 0x8) {
+            Some(i) => {
+                self.report.skipped_before_time += i as u64;
+                self.started = true;
+                let w = u16::from_le_bytes([bytes[2 * i], bytes[2 * i + 1]]);
+                self.time_high = (w & 0xFFF) as u32;
+                self.time_base = (self.time_high as i64) << 12;
+                self.t = self.time_base;
+                &bytes[2 * i + 2..]
+            }
+            None => {
+                self.report.skipped_before_time += (bytes.len() / 2) as u64;
+                &[]
             }
         }
     }
 
     #[inline(always)]
-    fn vector(&mut self, mut mask: u32, n: u32, out: &mut Spare<'_>) {
+    fn decode_chunk<S: Put>(&mut self, bytes: &[u8], out: &mut S) {
+        for c in bytes.chunks_exact(2) {
+            self.step(u16::from_le_bytes([c[0], c[1]]), out);
+        }
+    }
+
+    /// One word (the decoder has started).
+    #[inline(always)]
+    fn step<S: Put>(&mut self, w: u16, out: &mut S) {
+        match w >> 12 {
+            0x0 => {
+                let y = w & 0x7FF;
+                self.y = y;
+                self.y_inside = (y as u32) < self.height;
+            }
+            0x2 => {
+                let x = w & 0x7FF;
+                let p = ((w >> 11) & 1) as u8;
+                if self.y_inside && (x as u32) < self.width {
+                    out.put(x, self.y, self.t, p);
+                } else {
+                    self.report.dropped_outside += 1;
+                }
+            }
+            0x3 => {
+                self.base_x = (w & 0x7FF) as u32;
+                self.pol = ((w >> 11) & 1) as u8;
+            }
+            0x4 => self.vector((w & 0xFFF) as u32, 12, out),
+            0x5 => self.vector((w & 0xFF) as u32, 8, out),
+            0x6 => self.t = self.time_base | (w & 0xFFF) as i64,
+            0x8 => self.time_high((w & 0xFFF) as u32),
+            0xA => self.report.triggers += 1,
+            _ => {}
+        }
+    }
+
+    /// Resynchronise a decoder started in the middle of a stream (see `prophesee::par`):
+    /// take the words of `bytes` (state carries across calls) until a TIME_HIGH and, after
+    /// it, a Y_ADDR and a VECT_BASE_X have been seen. From there on the decoder's state
+    /// (time high and low, row, vector base and polarity) is what a decoder that read the
+    /// stream from its start has, except for the count of time-high rollovers. Returns the
+    /// number of bytes taken when that point is in `bytes`. Events are not emitted and the
+    /// report counts whatever the words hold (the caller resets it).
+    pub(crate) fn sync(&mut self, bytes: &[u8]) -> Option<usize> {
+        const TIME: u8 = 1;
+        const Y: u8 = 2;
+        const BASE: u8 = 4;
+        for (i, c) in bytes.chunks_exact(2).enumerate() {
+            let w = u16::from_le_bytes([c[0], c[1]]);
+            let ty = w >> 12;
+            if ty == 0x8 {
+                self.started = true;
+                self.synced |= TIME;
+            } else if self.synced & TIME != 0 {
+                self.synced |= match ty {
+                    0x0 => Y,
+                    0x3 => BASE,
+                    _ => 0,
+                };
+            }
+            self.step(w, &mut Discard);
+            if self.synced == TIME | Y | BASE {
+                return Some(2 * i + 2);
+            }
+        }
+        None
+    }
+
+    /// Time-high rollovers counted so far.
+    pub(crate) fn loops(&self) -> i64 {
+        self.loops
+    }
+
+    /// Count `n` more rollovers (times move by `n * 2^24` µs).
+    pub(crate) fn add_loops(&mut self, n: i64) {
+        self.loops += n;
+        self.time_base += n * TIME_HIGH_RANGE;
+        self.t += n * TIME_HIGH_RANGE;
+    }
+
+    #[inline(always)]
+    fn vector<S: Put>(&mut self, mut mask: u32, n: u32, out: &mut S) {
         let base = self.base_x;
         self.base_x += n;
         if self.y_inside && base + n <= self.width {
-            let (y, t, p) = (self.y, self.t, self.pol);
-            while mask != 0 {
-                let i = mask.trailing_zeros();
-                out.put((base + i) as u16, y, t, p);
-                mask &= mask - 1;
+            if mask != 0 {
+                out.put_mask(base, mask, self.y, self.t, self.pol);
             }
         } else {
             while mask != 0 {

@@ -6,6 +6,7 @@ pub mod evt2;
 pub mod evt3;
 pub mod evt3_write;
 pub mod header;
+pub mod par;
 pub mod raw;
 mod sinks;
 mod spare;
@@ -16,6 +17,7 @@ pub use evt2::{encode_evt2, Evt2Decoder, Evt2Encoder};
 pub use evt3::Evt3Decoder;
 pub use evt3_write::{encode_evt3, EncodeError, Evt3Encoder, Evt3Writer, WriteError};
 pub use header::{GeometrySource, RawEncoding, RawHeader};
+pub use par::{ParallelReader, ResyncDecoder, PAR_BLOCK_BYTES};
 pub use raw::BlockReader;
 pub use sinks::{DatSink, RawSink};
 
@@ -111,12 +113,14 @@ pub fn open_raw(
     let reader: Box<dyn Read + Send> = Box::new(head.chain(file.rest));
     let src: Box<dyn EventSource> = match enc {
         RawEncoding::Evt3 => {
-            let mut r = BlockReader::new(path, reader, Evt3Decoder::new(size), size, off as u64);
+            let d = Evt3Decoder::new(size);
+            let mut r = ParallelReader::new(path, reader, d, size, off as u64);
             r.notes_mut().append(&mut notes);
             Box::new(r)
         }
         RawEncoding::Evt2 => {
-            let mut r = BlockReader::new(path, reader, Evt2Decoder::new(size), size, off as u64);
+            let d = Evt2Decoder::new(size);
+            let mut r = ParallelReader::new(path, reader, d, size, off as u64);
             r.notes_mut().append(&mut notes);
             Box::new(r)
         }

@@ -1,7 +1,7 @@
 //! Writing decoded events straight into the spare capacity of the four output vectors:
 //! no per-event capacity check or length update, one `set_len` per chunk of words.
 
-use crate::events::Events;
+use crate::events::{Events, Tally};
 use std::mem::MaybeUninit;
 
 /// Uninitialised room for up to `cap` events.
@@ -13,10 +13,46 @@ pub(crate) struct Spare<'a> {
     n: usize,
 }
 
-impl Spare<'_> {
+/// Where a decoder puts its events: event arrays ([`Spare`]) or a running summary
+/// ([`Tally`], `snowkey inspect`).
+pub(crate) trait Put {
+    fn put(&mut self, x: u16, y: u16, t: i64, p: u8);
+    /// The events at `x = base + i` for every set bit `i` of `mask` (non-zero), in row `y`
+    /// at time `t` with polarity `p`, in increasing `x` (every `x` fits in `u16`).
+    #[inline(always)]
+    fn put_mask(&mut self, base: u32, mut mask: u32, y: u16, t: i64, p: u8) {
+        while mask != 0 {
+            self.put((base + mask.trailing_zeros()) as u16, y, t, p);
+            mask &= mask - 1;
+        }
+    }
+}
+
+impl Put for Tally {
+    #[inline(always)]
+    fn put(&mut self, x: u16, y: u16, t: i64, p: u8) {
+        Tally::put(self, x, y, t, p);
+    }
+    #[inline(always)]
+    fn put_mask(&mut self, base: u32, mask: u32, y: u16, t: i64, p: u8) {
+        Tally::put_mask(self, base, mask, y, t, p);
+    }
+}
+
+/// Drops every event (resynchronising a decoder, see `prophesee::par`).
+pub(crate) struct Discard;
+
+impl Put for Discard {
+    #[inline(always)]
+    fn put(&mut self, _: u16, _: u16, _: i64, _: u8) {}
+    #[inline(always)]
+    fn put_mask(&mut self, _: u32, _: u32, _: u16, _: i64, _: u8) {}
+}
+
+impl Put for Spare<'_> {
     /// Append one event. Panics (a bug, not bad input) past the reserved room.
     #[inline(always)]
-    pub fn put(&mut self, x: u16, y: u16, t: i64, p: u8) {
+    fn put(&mut self, x: u16, y: u16, t: i64, p: u8) {
         let n = self.n;
         self.x[n].write(x);
         self.y[n].write(y);
