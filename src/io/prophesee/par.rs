@@ -29,6 +29,9 @@ use std::path::{Path, PathBuf};
 /// Bytes per block: ~256 k events of a typical EVT 3.0 recording.
 pub const PAR_BLOCK_BYTES: usize = 1 << 20;
 
+/// [`EventSource::summarize_rest`] decodes blocks this many times larger.
+const TALLY_BLOCKS: usize = 4;
+
 /// A word decoder that can start in the middle of a stream (see the module docs).
 pub trait ResyncDecoder: WordDecoder + Clone + Sync {
     /// Microseconds one rollover of the time high adds.
@@ -115,6 +118,10 @@ pub struct ParallelReader<D: ResyncDecoder> {
     block: usize,
     ways: usize,
     buf: Vec<u8>,
+    /// The buffer the next wave is read into while one decodes.
+    next: Vec<u8>,
+    /// What reading the next wave into `buf` gave (bytes, end of input), when it was.
+    prefetched: Option<std::io::Result<(usize, bool)>>,
     /// Bytes of an incomplete word (or undecoded words) carried to the next wave.
     carry: usize,
     eof: bool,
@@ -130,7 +137,7 @@ pub struct ParallelReader<D: ResyncDecoder> {
 
 impl<D: ResyncDecoder> ParallelReader<D> {
     /// `data_offset` is the file offset of the first byte `reader` yields (for messages).
-    /// Blocks of [`PAR_BLOCK_BYTES`], two per rayon thread per wave.
+    /// Blocks of [`PAR_BLOCK_BYTES`], one per rayon thread (at least two) per wave.
     pub fn new(
         path: &Path,
         reader: Box<dyn Read + Send>,
@@ -138,7 +145,7 @@ impl<D: ResyncDecoder> ParallelReader<D> {
         size: SensorSize,
         data_offset: u64,
     ) -> Self {
-        let ways = 2 * rayon::current_num_threads().max(1);
+        let ways = rayon::current_num_threads().max(2);
         Self::with_blocks(
             path,
             reader,
@@ -173,6 +180,8 @@ impl<D: ResyncDecoder> ParallelReader<D> {
             block,
             ways,
             buf: vec![0; block * ways],
+            next: Vec::new(),
+            prefetched: None,
             carry: 0,
             eof: false,
             offset: data_offset,
@@ -188,68 +197,31 @@ impl<D: ResyncDecoder> ParallelReader<D> {
         &mut self.report.notes
     }
 
-    /// Fill the buffer after the carried bytes; returns the number of valid bytes.
-    fn fill(&mut self) -> Result<usize, IoError> {
-        let mut n = self.carry;
-        while n < self.buf.len() {
-            match self.reader.read(&mut self.buf[n..]) {
-                Ok(0) => {
-                    self.eof = true;
-                    break;
-                }
-                Ok(k) => n += k,
-                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                Err(e) => return Err(IoError::os(&self.path, e)),
-            }
-        }
-        Ok(n)
-    }
-
     /// Read and decode one wave into `outs` (`ways` of them; the first ones, one per block
     /// used, in stream order, are reset and filled); returns each used block's time shift
     /// (µs), so their number.
     fn wave<O: BlockOut>(&mut self, outs: &mut [O]) -> Result<Vec<i64>, IoError> {
-        let n = self.fill()?;
+        let (n, eof) = match self.prefetched.take() {
+            Some(r) => r.map_err(|e| IoError::os(&self.path, e))?,
+            None => fill(&mut self.reader, &mut self.buf, self.carry)
+                .map_err(|e| IoError::os(&self.path, e))?,
+        };
+        self.eof = eof;
         let whole = n - n % D::WORD;
         let m = whole.div_ceil(self.block).max(1);
         debug_assert!(m <= outs.len());
-        let buf = &self.buf[..whole];
-        // Phase 1: resynchronise blocks 1.. (R_k, the decoder there, its rollovers).
-        let synced: Vec<(usize, D, i64)> = (1..m)
-            .into_par_iter()
-            .map(|k| {
-                let p = k * self.block;
-                let mut d = self.proto.clone();
-                match d.sync(&buf[p..]) {
-                    Some(r) => {
-                        *d.report_mut() = DecodeReport::default();
-                        let l = d.loops();
-                        (p + r, d, l)
-                    }
-                    None => (whole, d, 0),
-                }
-            })
-            .collect();
-        let starts: Vec<usize> = std::iter::once(0)
-            .chain(synced.iter().map(|s| s.0))
-            .chain(std::iter::once(whole))
-            .collect();
-        debug_assert!(starts.windows(2).all(|w| w[0] <= w[1]));
-        let first = std::mem::replace(&mut self.decoder, self.proto.clone());
-        let mut decs: Vec<(D, i64)> = std::iter::once((first, 0))
-            .chain(synced.into_iter().map(|(_, d, l)| (d, l)))
-            .collect();
-        // Phase 2: block k decodes [R_k, R_(k+1)).
-        decs.par_iter_mut()
-            .zip(outs.par_iter_mut())
-            .enumerate()
-            .for_each(|(k, ((d, _), out))| {
-                out.reset();
-                let (a, b) = (starts[k], starts[k + 1]);
-                if a < b {
-                    out.decode(d, &buf[a..b]);
-                }
-            });
+        // While this wave decodes, the next one is read into the other buffer (a full
+        // buffer holds whole words only, so nothing is carried).
+        let prefetch = !eof && n == self.buf.len();
+        if prefetch && self.next.len() != self.buf.len() {
+            self.next = vec![0; self.buf.len()];
+        }
+        let (block, proto, first) = (self.block, &self.proto, &mut self.decoder);
+        let (buf, next, reader) = (&self.buf[..whole], &mut self.next, &mut self.reader);
+        let ((starts, decs), read) = rayon::join(
+            || decode_wave(buf, block, proto, first, outs),
+            || prefetch.then(|| fill(reader, next, 0)),
+        );
         // Serial pass over the blocks that decoded words (a block whose resynchronisation
         // point is the next one's decoded nothing; one that found none in the wave holds
         // a meaningless state): absolute rollovers, counters, the next wave's decoder.
@@ -278,6 +250,10 @@ impl<D: ResyncDecoder> ParallelReader<D> {
         let rest = n - whole;
         self.buf.copy_within(whole..n, 0);
         self.carry = rest;
+        if let Some(r) = read {
+            std::mem::swap(&mut self.buf, &mut self.next);
+            self.prefetched = Some(r);
+        }
         if self.eof && rest > 0 {
             self.report.truncated_bytes += rest as u64;
             self.report.notes.push(format!(
@@ -333,6 +309,77 @@ impl<D: ResyncDecoder> ParallelReader<D> {
             self.pool.push(e);
         }
     }
+}
+
+/// Fill `buf` after its first `start` bytes; returns the number of valid bytes and
+/// whether the reader ended.
+fn fill(
+    reader: &mut Box<dyn Read + Send>,
+    buf: &mut [u8],
+    start: usize,
+) -> std::io::Result<(usize, bool)> {
+    let mut n = start;
+    while n < buf.len() {
+        match reader.read(&mut buf[n..]) {
+            Ok(0) => return Ok((n, true)),
+            Ok(k) => n += k,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok((n, false))
+}
+
+/// Decode the whole words of `buf` in blocks of `block` bytes on the rayon pool, block 0
+/// with `first` (left in its initial state: its decoder is returned), the others
+/// resynchronised from clones of `proto`. Returns each block's start `R_k` (and the end)
+/// and its decoder with the rollovers it had counted at `R_k`.
+fn decode_wave<D: ResyncDecoder, O: BlockOut>(
+    buf: &[u8],
+    block: usize,
+    proto: &D,
+    first: &mut D,
+    outs: &mut [O],
+) -> (Vec<usize>, Vec<(D, i64)>) {
+    let whole = buf.len();
+    let m = whole.div_ceil(block).max(1);
+    // Phase 1: resynchronise blocks 1.. (R_k, the decoder there, its rollovers).
+    let synced: Vec<(usize, D, i64)> = (1..m)
+        .into_par_iter()
+        .map(|k| {
+            let p = k * block;
+            let mut d = proto.clone();
+            match d.sync(&buf[p..]) {
+                Some(r) => {
+                    *d.report_mut() = DecodeReport::default();
+                    let l = d.loops();
+                    (p + r, d, l)
+                }
+                None => (whole, d, 0),
+            }
+        })
+        .collect();
+    let starts: Vec<usize> = std::iter::once(0)
+        .chain(synced.iter().map(|s| s.0))
+        .chain(std::iter::once(whole))
+        .collect();
+    debug_assert!(starts.windows(2).all(|w| w[0] <= w[1]));
+    let first = std::mem::replace(first, proto.clone());
+    let mut decs: Vec<(D, i64)> = std::iter::once((first, 0))
+        .chain(synced.into_iter().map(|(_, d, l)| (d, l)))
+        .collect();
+    // Phase 2: block k decodes [R_k, R_(k+1)).
+    decs.par_iter_mut()
+        .zip(outs.par_iter_mut())
+        .enumerate()
+        .for_each(|(k, ((d, _), out))| {
+            out.reset();
+            let (a, b) = (starts[k], starts[k + 1]);
+            if a < b {
+                out.decode(d, &buf[a..b]);
+            }
+        });
+    (starts, decs)
 }
 
 /// Add `r`'s counters to `acc` (its notes too).
@@ -425,6 +472,12 @@ impl<D: ResyncDecoder> EventSource for ParallelReader<D> {
         while let Some(e) = self.ready.pop_front() {
             s.add(&e.slice(self.cursor..e.len()));
             self.cursor = 0;
+        }
+        // Tallies are small: larger blocks make the resynchronisations (up to a TIME_HIGH,
+        // every 4096 µs in EVT 3.0) a smaller share of the work.
+        if self.prefetched.is_none() && self.carry == 0 {
+            self.block *= TALLY_BLOCKS;
+            self.buf = vec![0; self.block * self.ways];
         }
         let mut outs: Vec<Tally> = vec![Tally::default(); self.ways];
         while !(self.eof && self.carry == 0) {
