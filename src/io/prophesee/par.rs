@@ -25,6 +25,7 @@ use rayon::prelude::*;
 use std::collections::VecDeque;
 use std::io::Read;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Bytes per block: ~256 k events of a typical EVT 3.0 recording.
 pub const PAR_BLOCK_BYTES: usize = 1 << 20;
@@ -133,6 +134,8 @@ pub struct ParallelReader<D: ResyncDecoder> {
     ready: VecDeque<Events>,
     cursor: usize,
     pool: Vec<Events>,
+    /// Threads of this reader's own, made at the first wave that needs them.
+    threads: Option<Arc<rayon::ThreadPool>>,
 }
 
 impl<D: ResyncDecoder> ParallelReader<D> {
@@ -190,6 +193,7 @@ impl<D: ResyncDecoder> ParallelReader<D> {
             ready: VecDeque::new(),
             cursor: 0,
             pool: Vec::new(),
+            threads: None,
         }
     }
 
@@ -216,12 +220,19 @@ impl<D: ResyncDecoder> ParallelReader<D> {
         if prefetch && self.next.len() != self.buf.len() {
             self.next = vec![0; self.buf.len()];
         }
+        let pool = self.pool(m);
         let (block, proto, first) = (self.block, &self.proto, &mut self.decoder);
         let (buf, next, reader) = (&self.buf[..whole], &mut self.next, &mut self.reader);
-        let ((starts, decs), read) = rayon::join(
-            || decode_wave(buf, block, proto, first, outs),
-            || prefetch.then(|| fill(reader, next, 0)),
-        );
+        let mut job = || {
+            rayon::join(
+                || decode_wave(buf, block, proto, first, outs),
+                || prefetch.then(|| fill(reader, next, 0)),
+            )
+        };
+        let ((starts, decs), read) = match pool {
+            Some(p) => p.install(job),
+            None => job(),
+        };
         // Serial pass over the blocks that decoded words (a block whose resynchronisation
         // point is the next one's decoded nothing; one that found none in the wave holds
         // a meaningless state): absolute rollovers, counters, the next wave's decoder.
@@ -266,6 +277,25 @@ impl<D: ResyncDecoder> ParallelReader<D> {
             self.carry = 0;
         }
         Ok(shifts)
+    }
+
+    /// The pool a wave of `m` blocks runs on: from a rayon worker (a pipeline job) the
+    /// current one, where idle workers steal the blocks; from any other thread (`snowkey
+    /// convert`'s reader, while the writer compresses on the global pool; `inspect`) a
+    /// pool of this reader's own, so the blocks do not queue behind the writer's jobs.
+    fn pool(&mut self, m: usize) -> Option<Arc<rayon::ThreadPool>> {
+        if m < 2 || rayon::current_thread_index().is_some() {
+            return None;
+        }
+        if self.threads.is_none() {
+            self.threads = rayon::ThreadPoolBuilder::new()
+                .num_threads(rayon::current_num_threads().max(2))
+                .thread_name(|i| format!("snowkey-decode-{i}"))
+                .build()
+                .ok()
+                .map(Arc::new);
+        }
+        self.threads.clone()
     }
 
     /// Decode the next wave into `ready`.
