@@ -206,7 +206,15 @@ pub fn time_scale_f(t: f64, offset_us: f64, speed: f64) -> f64 {
 /// `t' = T_seq + round_half_up((t - o) / s)`, rounding `floor(v + 0.5)` in f64.
 #[inline]
 pub fn time_map(t: i64, offset_us: i64, speed: f64, t_seq: i64) -> i64 {
-    t_seq + (time_scale(t, offset_us, speed) + 0.5).floor() as i64
+    t_seq + floor_to_i64(time_scale(t, offset_us, speed) + 0.5)
+}
+
+/// `x.floor() as i64` exactly (saturating like `as`, NaN to 0), without the libm call
+/// `floor` is on baseline x86-64: truncate, then step down when that went up.
+#[inline(always)]
+pub fn floor_to_i64(x: f64) -> i64 {
+    let i = x as i64;
+    i.saturating_sub((i as f64 > x) as i64)
 }
 
 /// Horizontal flip `x' = W_src - 1 - x` (for `x < W_src`).
@@ -261,4 +269,52 @@ pub fn apply(
         .collect();
     let refs: Vec<&Events> = layers.iter().collect();
     crate::events::kmerge(&refs)
+}
+
+#[cfg(test)]
+mod floor_tests {
+    use super::floor_to_i64;
+
+    #[test]
+    fn floor_to_i64_equals_floor_as_i64() {
+        let mut v = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            1.5,
+            -1.5,
+            2.5,
+            -2.5,
+            1e-300,
+            -1e-300,
+            4503599627370495.5,
+            -4503599627370495.5,
+            9.3e18,
+            -9.3e18,
+            9.223372036854775e18,
+            -9.223372036854775e18,
+            f64::MAX,
+            f64::MIN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            0.49999999999999994,
+            -0.49999999999999994,
+        ];
+        // A deterministic spread of magnitudes and fractions.
+        let mut s = 0x9E37_79B9_7F4A_7C15u64;
+        for _ in 0..200_000 {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            let mag = (s >> 40) as f64 / (1u64 << 24) as f64 * 2f64.powi((s % 64) as i32);
+            v.push(if s & 1 == 0 { mag } else { -mag });
+        }
+        for x in v {
+            assert_eq!(floor_to_i64(x), x.floor() as i64, "x = {x:e}");
+        }
+    }
 }

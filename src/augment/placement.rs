@@ -71,9 +71,16 @@ pub fn place(h: &Matrix3<f64>, x: f64, y: f64, target: SensorSize) -> Option<(u1
     if q.z <= 0.0 || !q.z.is_finite() {
         return None;
     }
-    let u = (q.x / q.z + 0.5).floor();
-    let v = (q.y / q.z + 0.5).floor();
-    if u >= 0.0 && v >= 0.0 && u < target.width as f64 && v < target.height as f64 {
+    let u = q.x / q.z + 0.5;
+    let v = q.y / q.z + 0.5;
+    // `floor(u) >= 0` iff `u >= 0` (false for NaN), and then truncation is the floor: no
+    // libm `floor` call per event (baseline x86-64 has no `roundsd`). `as` saturates, so a
+    // huge value stays outside the target.
+    if !(u >= 0.0 && v >= 0.0) {
+        return None;
+    }
+    let (u, v) = (u as u64, v as u64);
+    if u < target.width as u64 && v < target.height as u64 {
         Some((u as u16, v as u16))
     } else {
         None
