@@ -158,26 +158,62 @@ impl ClipEvents {
     /// The events of each source range `[a, b)` (clipped to the clip's own range), one
     /// time-sorted batch per range, reading only what the ranges need.
     pub fn read_ranges(&self, ranges: &[(Micros, Micros)]) -> Result<Vec<Events>, PipelineError> {
+        let r = self.range_reader(ranges)?;
+        (0..ranges.len())
+            .map(|i| r.read(i, ranges[i].0, ranges[i].1))
+            .collect()
+    }
+
+    /// A reader of the source ranges `[a, b)` (clipped to the clip's own range) in pieces:
+    /// DSEC `events.h5` (recordings and simulated clips) are read piece by piece through
+    /// `ms_to_idx`, so memory follows the piece; formats without an index are decoded in
+    /// one streaming pass over all ranges when the reader is made (their events are held).
+    pub fn range_reader(
+        &self,
+        ranges: &[(Micros, Micros)],
+    ) -> Result<RangeReader<'_>, PipelineError> {
         let clipped: Vec<(Micros, Micros)> = ranges
             .iter()
             .map(|&(a, b)| (a.max(self.start), b.min(self.end)))
             .collect();
+        let data = match &self.data {
+            ClipData::Memory(ev) => ReaderData::Memory(ev),
+            ClipData::Dsec(path) => ReaderData::Dsec(DsecEventFile::open(path)?),
+            ClipData::Stream(path, opts) => ReaderData::Held(stream_ranges(path, opts, &clipped)?),
+        };
+        Ok(RangeReader { clipped, data })
+    }
+}
+
+/// Reads pieces of the source ranges of a [`ClipEvents`] ([`ClipEvents::range_reader`]).
+pub struct RangeReader<'a> {
+    clipped: Vec<(Micros, Micros)>,
+    data: ReaderData<'a>,
+}
+
+enum ReaderData<'a> {
+    Memory(&'a Events),
+    Dsec(DsecEventFile),
+    /// One batch per range, decoded when the reader was made.
+    Held(Vec<Events>),
+}
+
+impl RangeReader<'_> {
+    /// The events of `[a, b)` within range `i` (clipped to the range, which is clipped to
+    /// the clip), time-sorted. Consecutive pieces of a range give the events of the range
+    /// once each.
+    pub fn read(&self, i: usize, a: Micros, b: Micros) -> Result<Events, PipelineError> {
+        let Some(&(ra, rb)) = self.clipped.get(i) else {
+            return Ok(Events::new());
+        };
+        let (a, b) = (a.max(ra), b.min(rb));
+        if b <= a {
+            return Ok(Events::new());
+        }
         match &self.data {
-            ClipData::Memory(ev) => Ok(clipped.iter().map(|&(a, b)| ev.window(a, b)).collect()),
-            ClipData::Dsec(path) => {
-                let f = DsecEventFile::open(path)?;
-                clipped
-                    .iter()
-                    .map(|&(a, b)| {
-                        if b <= a {
-                            Ok(Events::new())
-                        } else {
-                            Ok(f.read_window(a, b)?)
-                        }
-                    })
-                    .collect()
-            }
-            ClipData::Stream(path, opts) => stream_ranges(path, opts, &clipped),
+            ReaderData::Memory(ev) => Ok(ev.window(a, b)),
+            ReaderData::Dsec(f) => Ok(f.read_window(a, b)?),
+            ReaderData::Held(held) => Ok(held[i].window(a, b)),
         }
     }
 }

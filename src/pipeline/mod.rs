@@ -16,6 +16,7 @@ pub mod sequence;
 pub mod shard;
 pub mod snow;
 pub mod sources;
+pub mod streamed;
 
 pub use manifest::{merge, Manifest, ShardRef};
 pub use merge::{merge_shards, MergeMode, MergeReport};

@@ -129,10 +129,6 @@ impl SampleJob<'_> {
         let bg = self.sources.background(&self.seq.background)?;
         let size = bg.rectify.size;
         let (a, b) = self.range();
-        // Background events of the range, rectified into camRect0.
-        let file = bg.seq.open_events()?;
-        let raw = file.read_window(a, b + Micros(1))?;
-        let (bg_ev, bg_outside) = crate::io::dsec::rectify(&raw, &bg.rectify);
         // Frame side.
         let gt = self.frame(&bg, size)?;
         let depth = self.depth(&bg, &gt)?;
@@ -144,43 +140,63 @@ impl SampleJob<'_> {
             light_sigma_px: recipe.params.light_sigma_px,
         };
         let bright = crate::render::brightness(&l_haze, d.haze_a, &light)?;
-        // Snow.
+        // Events: the background of the range (rectified into camRect0) and the placed
+        // snow, composited in pieces of output time (memory follows the piece).
         let clip = self.sources.clip(&self.seq.snow)?;
-        let placed = super::snow::place(self.draw_seed, self.seq, &clip, size, (a, b))?;
-        let (snow, snow_refs, snow_outside) = (placed.events, placed.refs, placed.outside);
-        let snow_augment = placed.augment;
+        let mut snow =
+            super::snow::SnowStream::open(self.draw_seed, self.seq, &clip, size, (a, b))?;
         let params = self.composite_params();
         let (t0, t1) = self.sample.exposure;
-        let matte = crate::render::coverage_matte(&snow, size, t0, t1, params.presence())?;
-        let cov = matte.coverage();
-        let blend = recipe.params.blend.parse().map_err(PipelineError::Stage)?;
-        let snowy = crate::render::snowy(&hazy, &cov, &bright, d.alpha, blend)?;
-        let mask = matte.mask(recipe.composite.mask_threshold);
+        let pp = params.presence();
+        // The snow the coverage matte reads: within max(w, m) of the exposure.
+        let l = pp.overlap_window.0.max(pp.max_occlusion.0).max(0);
+        let spans = super::streamed::Spans {
+            range: (a, b),
+            window: self.sample.window,
+            matte: (t0 - Micros(l), t1 + Micros(l + 1)),
+        };
         let frame = Frame {
             size,
-            luminance: l_haze.data.clone(),
+            luminance: l_haze.data,
             brightness: bright.data.clone(),
             keep_probability: recipe
                 .composite
                 .haze_thinning
                 .then(|| keep_probability(&gt, &depth, d.haze_a, d.haze_beta)),
         };
-        let merged = composite::composite(&bg_ev, &snow, &frame, &params)?;
-        let (w0, w1) = self.sample.window;
-        let r = merged.events.window_range(w0, w1);
-        let events = merged.events.slice(r.clone());
-        let labels = merged.labels[r].to_vec();
-        let in_win = |e: &Events| e.window_range(w0, w1).len() as u64;
+        let file = bg.seq.open_events()?;
+        let mut read_bg = |t0, t1| -> Result<(Events, u64), PipelineError> {
+            let raw = file.read_window(t0, t1)?;
+            Ok(crate::io::dsec::rectify(&raw, &bg.rectify))
+        };
+        let matte = crate::render::MatteStream::new(size, t0, t1, pp)?;
+        let st = super::streamed::composite_pieces(
+            &mut read_bg,
+            &mut snow,
+            &frame,
+            &params,
+            spans,
+            matte,
+            super::streamed::PIECE_US,
+        )?;
+        drop(frame);
+        let matte = st.matte;
+        let cov = matte.coverage();
+        let blend = recipe.params.blend.parse().map_err(PipelineError::Stage)?;
+        let snowy = crate::render::snowy(&hazy, &cov, &bright, d.alpha, blend)?;
+        let mask = matte.mask(recipe.composite.mask_threshold);
+        let (events, labels) = (st.events, st.labels);
         let bg_kept = labels.iter().filter(|&&l| l == LABEL_BACKGROUND).count() as u64;
         let snow_kept = labels.len() as u64 - bg_kept;
         let counts = CountsMeta {
             background_kept: bg_kept,
-            background_dropped: in_win(&bg_ev).saturating_sub(bg_kept),
+            background_dropped: st.background_in_window.saturating_sub(bg_kept),
             snow_kept,
-            snow_dropped: in_win(&snow).saturating_sub(snow_kept),
-            background_outside: bg_outside,
-            snow_outside,
+            snow_dropped: st.snow_in_window.saturating_sub(snow_kept),
+            background_outside: st.background_outside,
+            snow_outside: snow.outside(),
         };
+        let (snow_refs, snow_augment) = (snow.refs(), snow.augment().clone());
         Ok(Rendered {
             occluded_fraction: matte.occluded_fraction(recipe.composite.mask_threshold),
             gt,

@@ -4,6 +4,7 @@
 //! layer, source index) order) to the source ranges of the sample, which are read from
 //! the clip in one pass.
 
+use super::clip::RangeReader;
 use super::plan::SequencePlan;
 use super::sources::ClipEvents;
 use super::PipelineError;
@@ -96,68 +97,185 @@ pub struct PlacedSnow {
     pub augment: SnowAugment,
 }
 
-/// Placed snow of `[a, b]` (output µs).
+/// Placed snow of `[a, b]` (output µs), whole (the events of [`SnowStream`] in one piece).
 pub fn place(
     recipe_seed: u64,
     seq: &SequencePlan,
     clip: &ClipEvents,
     dst: SensorSize,
-    (a, b): (Micros, Micros),
+    span: (Micros, Micros),
 ) -> Result<PlacedSnow, PipelineError> {
-    let aug = augmentation(recipe_seed, seq, clip)?;
-    let s = aug.speed;
-    let t_seq = seq.t_seq.0;
-    // Source range of each layer: a little wider than [a, b] maps back to.
-    let ranges: Vec<(Micros, Micros)> = aug
-        .layers
-        .iter()
-        .map(|l| {
-            let o = l.offset_us;
-            let s0 = o + ((a.0 - t_seq) as f64 * s).floor() as i64 - 1;
-            let s1 = o + ((b.0 - t_seq) as f64 * s).ceil() as i64 + 2;
-            (Micros(s0), Micros(s1))
-        })
-        .collect();
-    let refs = ranges
-        .iter()
-        .enumerate()
-        .map(|(li, &(s0, s1))| SnowRef {
-            path: clip.label.clone(),
-            layer: li as u32,
-            offset_us: aug.layers[li].offset_us,
-            t0: s0.0,
-            t1: s1.0,
-        })
-        .collect();
-    let sources = clip.read_ranges(&ranges)?;
-    let mut placed = Vec::with_capacity(sources.len());
-    let mut outside = 0u64;
-    for (li, ev) in sources.iter().enumerate() {
-        // The source events whose mapped time falls in [a, b] (the time map is monotone).
-        let o = aug.layers[li].offset_us;
-        let tm = |t: i64| augment::time_map(t, o, s, t_seq);
-        let i0 = ev.t.partition_point(|&t| tm(t) < a.0);
-        let i1 = ev.t.partition_point(|&t| tm(t) <= b.0).max(i0);
-        let inr = ev.slice(i0..i1);
-        let layer = augment::apply_layer(&inr, clip.size, dst, &aug, li, t_seq);
-        outside += (inr.len() - layer.len()) as u64;
-        placed.push(layer);
-    }
-    let refs_ev: Vec<&Events> = placed.iter().collect();
+    let mut s = SnowStream::open(recipe_seed, seq, clip, dst, span)?;
+    let events = s.next(None)?;
     Ok(PlacedSnow {
-        events: crate::events::kmerge(&refs_ev),
-        refs,
-        outside,
-        augment: aug,
+        events,
+        refs: s.refs(),
+        outside: s.outside(),
+        augment: s.aug,
     })
 }
 
+/// The placed snow of `[a, b]` (output µs) in pieces of output time, so that memory
+/// follows the piece rather than the sample's range: each layer's source range is read in
+/// consecutive, disjoint pieces (every source event once), mapped through its layer, and
+/// the layers are merged in (time, layer, source index) order up to the first time a
+/// later piece of some layer could still reach (the time map is monotone). The pieces
+/// joined are exactly [`place`]'s events, for any piece boundaries.
+pub struct SnowStream<'a> {
+    aug: SnowAugment,
+    reader: RangeReader<'a>,
+    label: String,
+    src: SensorSize,
+    dst: SensorSize,
+    t_seq: i64,
+    span: (Micros, Micros),
+    /// Source range `[s0, s1)` of each layer: a little wider than `[a, b]` maps back to.
+    ranges: Vec<(Micros, Micros)>,
+    /// Per layer, the next source µs to read.
+    pos: Vec<i64>,
+    /// Per layer, placed events not returned yet.
+    pending: Vec<Events>,
+    outside: u64,
+}
+
+impl<'a> SnowStream<'a> {
+    /// The sequence's augmentation and each layer's source range for `[a, b]`; reads
+    /// nothing yet (but formats without an index, see [`ClipEvents::range_reader`]).
+    pub fn open(
+        recipe_seed: u64,
+        seq: &SequencePlan,
+        clip: &'a ClipEvents,
+        dst: SensorSize,
+        (a, b): (Micros, Micros),
+    ) -> Result<Self, PipelineError> {
+        let aug = augmentation(recipe_seed, seq, clip)?;
+        let s = aug.speed;
+        let t_seq = seq.t_seq.0;
+        let ranges: Vec<(Micros, Micros)> = aug
+            .layers
+            .iter()
+            .map(|l| {
+                let o = l.offset_us;
+                let s0 = o + ((a.0 - t_seq) as f64 * s).floor() as i64 - 1;
+                let s1 = o + ((b.0 - t_seq) as f64 * s).ceil() as i64 + 2;
+                (Micros(s0), Micros(s1))
+            })
+            .collect();
+        let reader = clip.range_reader(&ranges)?;
+        let n = ranges.len();
+        Ok(Self {
+            pos: ranges.iter().map(|r| r.0 .0).collect(),
+            pending: vec![Events::new(); n],
+            aug,
+            reader,
+            label: clip.label.clone(),
+            src: clip.size,
+            dst,
+            t_seq,
+            span: (a, b),
+            ranges,
+            outside: 0,
+        })
+    }
+
+    /// The source range read per layer.
+    pub fn refs(&self) -> Vec<SnowRef> {
+        self.ranges
+            .iter()
+            .enumerate()
+            .map(|(li, &(s0, s1))| SnowRef {
+                path: self.label.clone(),
+                layer: li as u32,
+                offset_us: self.aug.layers[li].offset_us,
+                t0: s0.0,
+                t1: s1.0,
+            })
+            .collect()
+    }
+
+    /// Events of the ranges read so far that fall outside the target frame.
+    pub fn outside(&self) -> u64 {
+        self.outside
+    }
+
+    pub fn augment(&self) -> &SnowAugment {
+        &self.aug
+    }
+
+    /// The next placed events, time-sorted after those returned before: about those
+    /// before output time `until` (a few at or just past it may come, and some before it
+    /// may wait for the next call while another layer could still precede them); with
+    /// `None`, all that are left.
+    pub fn next(&mut self, until: Option<Micros>) -> Result<Events, PipelineError> {
+        let (a, b) = self.span;
+        let s = self.aug.speed;
+        let mut bound = i64::MAX;
+        for li in 0..self.ranges.len() {
+            let (_, s1) = self.ranges[li];
+            let o = self.aug.layers[li].offset_us;
+            let p0 = self.pos[li];
+            let p1 = match until {
+                None => s1.0,
+                Some(u) => (o + ((u.0 - self.t_seq) as f64 * s).floor() as i64).clamp(p0, s1.0),
+            };
+            if p1 > p0 {
+                let ev = self.reader.read(li, Micros(p0), Micros(p1))?;
+                // The source events whose mapped time falls in [a, b] (the map is monotone).
+                let tm = |t: i64| augment::time_map(t, o, s, self.t_seq);
+                let i0 = ev.t.partition_point(|&t| tm(t) < a.0);
+                let i1 = ev.t.partition_point(|&t| tm(t) <= b.0).max(i0);
+                let inr = ev.slice(i0..i1);
+                drop(ev);
+                let layer =
+                    augment::apply_layer(&inr, self.src, self.dst, &self.aug, li, self.t_seq);
+                self.outside += (inr.len() - layer.len()) as u64;
+                if self.pending[li].is_empty() {
+                    self.pending[li] = layer;
+                } else {
+                    self.pending[li].extend_from(&layer);
+                }
+                self.pos[li] = p1;
+            }
+            // Events still to come from this layer map to `tm(p1)` or later.
+            if p1 < s1.0 {
+                bound = bound.min(augment::time_map(p1, o, s, self.t_seq));
+            }
+        }
+        let heads: Vec<Events> = self
+            .pending
+            .iter_mut()
+            .map(|p| take_before(p, bound))
+            .collect();
+        Ok(match heads.len() {
+            1 => heads.into_iter().next().unwrap_or_default(),
+            _ => {
+                let refs: Vec<&Events> = heads.iter().collect();
+                crate::events::kmerge(&refs)
+            }
+        })
+    }
+}
+
+/// Remove and return the events of `ev` (time-sorted) before `t`.
+fn take_before(ev: &mut Events, t: i64) -> Events {
+    let k = ev.t.partition_point(|&v| v < t);
+    if k == ev.len() {
+        return std::mem::take(ev);
+    }
+    let head = ev.slice(0..k);
+    ev.x.drain(..k);
+    ev.y.drain(..k);
+    ev.t.drain(..k);
+    ev.p.drain(..k);
+    head
+}
+
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::recipe::{Background, BackgroundKind, ClipKind, SnowClip};
 
-    fn seq(speed: f64, flip: bool, jitter: Vec<[f64; 4]>) -> SequencePlan {
+    pub(crate) fn seq(speed: f64, flip: bool, jitter: Vec<[f64; 4]>) -> SequencePlan {
         SequencePlan {
             index: 0,
             split: "train".into(),

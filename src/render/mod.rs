@@ -3,12 +3,14 @@
 //! [0, 1] in the target frame; arithmetic in f64.
 
 mod blur;
+mod coverage;
 mod frame;
 mod haze;
 mod snow;
 
 pub use crate::io::images::{Grey, Rgb};
 pub use blur::{gaussian_blur, gaussian_kernel};
+pub use coverage::MatteStream;
 pub use frame::{render_frame, FrameOutputs, FrameParams};
 pub use haze::{haze, haze_pixel, normalised_depth, transmission, DepthKind, DEFAULT_Z_FAR_M};
 pub use snow::{

@@ -1,0 +1,226 @@
+//! The events of one sample composited in pieces of output time (issue 20): the
+//! background window and the placed snow are read piece by piece and fed to the streaming
+//! [`Compositor`], whose output is cut to the sample's window as it comes. Memory follows
+//! one piece plus the compositor's look-ahead (`w + m`) instead of the sample's whole
+//! range `[min(W0, t0) - L, max(W1, t1) + L]`; the output is the same as compositing the
+//! whole range in one batch (the streaming operator does not depend on batch sizes), for
+//! any piece length.
+
+use super::snow::SnowStream;
+use super::PipelineError;
+use crate::composite::{CompositeParams, Composited, Compositor, Frame};
+use crate::events::{Events, Micros};
+use crate::render::{Matte, MatteStream};
+
+/// Output µs per piece: about 4 ms of events (the demo's 640 x 480 snowfall: ~3e5 snow
+/// events, ~4 MB) against a sample range of ~30 ms.
+pub const PIECE_US: i64 = 4_000;
+
+/// The time spans of one sample, output µs.
+#[derive(Debug, Clone, Copy)]
+pub struct Spans {
+    /// `[a, b]`, both ends included: the range composited.
+    pub range: (Micros, Micros),
+    /// `[W0, W1)`: the output kept.
+    pub window: (Micros, Micros),
+    /// `[m0, m1)`: the placed snow the coverage matte reads.
+    pub matte: (Micros, Micros),
+}
+
+/// What the pieces leave.
+#[derive(Debug)]
+pub struct Streamed {
+    /// Composited events of the window, and their labels.
+    pub events: Events,
+    pub labels: Vec<u8>,
+    /// The coverage matte, from the placed snow of the matte span.
+    pub matte: Matte,
+    /// Background events (rectified) and placed snow events in the window, before
+    /// compositing.
+    pub background_in_window: u64,
+    pub snow_in_window: u64,
+    /// Background events of the range that rectification dropped.
+    pub background_outside: u64,
+}
+
+/// Composite `spans.range` in pieces of `piece_us`: `background(t0, t1)` gives the
+/// rectified background events of `[t0, t1)` and how many rectification dropped; `snow`
+/// the placed snow, whose events of `spans.matte` also feed `matte`.
+pub fn composite_pieces(
+    background: &mut dyn FnMut(Micros, Micros) -> Result<(Events, u64), PipelineError>,
+    snow: &mut SnowStream,
+    frame: &Frame,
+    params: &CompositeParams,
+    spans: Spans,
+    mut matte: MatteStream,
+    piece_us: i64,
+) -> Result<Streamed, PipelineError> {
+    let (a, b) = spans.range;
+    let (w0, w1) = spans.window;
+    let (m0, m1) = spans.matte;
+    let end = Micros(b.0.saturating_add(1));
+    let piece = piece_us.max(1);
+    let mut c = Compositor::new(frame, params, 0)?;
+    let mut out = Composited::default();
+    let mut r = Kept::default();
+    let mut t0 = a;
+    loop {
+        let t1 = Micros(t0.0.saturating_add(piece)).min(end);
+        let last = t1 >= end;
+        let sn = snow.next((!last).then_some(t1))?;
+        r.snow_in_window += sn.window_range(w0, w1).len() as u64;
+        let mr = sn.window_range(m0, m1);
+        matte.push_range(&sn, mr);
+        c.push_snow(&sn)?;
+        drop(sn);
+        if last {
+            c.finish_snow();
+        }
+        let (bg, dropped) = if t1 > t0 {
+            background(t0, t1)?
+        } else {
+            (Events::new(), 0)
+        };
+        r.background_outside += dropped;
+        r.background_in_window += bg.window_range(w0, w1).len() as u64;
+        c.push_background(&bg)?;
+        drop(bg);
+        if last {
+            c.finish(&mut out);
+        } else {
+            c.process(&mut out);
+        }
+        keep_window(&mut out, (w0, w1), &mut r);
+        if last {
+            return Ok(Streamed {
+                events: r.events,
+                labels: r.labels,
+                matte: matte.finish(),
+                background_in_window: r.background_in_window,
+                snow_in_window: r.snow_in_window,
+                background_outside: r.background_outside,
+            });
+        }
+        t0 = t1;
+    }
+}
+
+/// What [`Streamed`] gathers piece by piece.
+#[derive(Default)]
+struct Kept {
+    events: Events,
+    labels: Vec<u8>,
+    background_in_window: u64,
+    snow_in_window: u64,
+    background_outside: u64,
+}
+
+/// Append `src[range]` to `dst`.
+fn append(dst: &mut Events, src: &Events, range: std::ops::Range<usize>) {
+    if range.is_empty() {
+        return;
+    }
+    dst.x.extend_from_slice(&src.x[range.clone()]);
+    dst.y.extend_from_slice(&src.y[range.clone()]);
+    dst.t.extend_from_slice(&src.t[range.clone()]);
+    dst.p.extend_from_slice(&src.p[range]);
+}
+
+/// Move the window's part of the compositor's output so far into `r`; forget the rest.
+fn keep_window(out: &mut Composited, (w0, w1): (Micros, Micros), r: &mut Kept) {
+    let k = out.events.window_range(w0, w1);
+    r.labels.extend_from_slice(&out.labels[k.clone()]);
+    append(&mut r.events, &out.events, k);
+    out.clear_events();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::composite::{self, LABEL_BACKGROUND};
+    use crate::events::SensorSize;
+    use crate::pipeline::snow::{place, tests::seq};
+    use crate::pipeline::sources::ClipEvents;
+
+    /// Background events with edges and noise over `[0, 200 ms)`, in 32 x 24.
+    fn background() -> Events {
+        let mut ev = Events::new();
+        for i in 0..40_000i64 {
+            ev.push(
+                ((i * 7) % 32) as u16,
+                ((i * 13 / 5) % 24) as u16,
+                1_000_000 + i * 5,
+                (i % 3 == 0) as u8,
+            );
+        }
+        ev
+    }
+
+    #[test]
+    fn pieces_give_the_whole_range_composite_for_any_piece_length() {
+        let src = SensorSize::new(64, 48);
+        let mut ev = Events::new();
+        for i in 0..60_000i64 {
+            ev.push(
+                ((i * 5) % 64) as u16,
+                ((i / 64) % 48) as u16,
+                i * 3,
+                ((i / 7) % 2) as u8,
+            );
+        }
+        let clip = ClipEvents::memory(ev, src, Micros(0), Micros(180_000), "m".into());
+        // Two layers, so the pieces also exercise the merge of layers.
+        let sq = seq(
+            1.3,
+            true,
+            vec![[4.0, 1.05, 3.0, -2.0], [-2.0, 0.95, 0.0, 5.0]],
+        );
+        let size = SensorSize::new(32, 24);
+        let lum: Vec<f64> = (0..size.pixels())
+            .map(|i| 0.05 + 0.9 * (i % 17) as f64 / 17.0)
+            .collect();
+        let frame = Frame::uniform_brightness(size, lum, 0.8);
+        let params = CompositeParams::default();
+        let (a, b) = (Micros(1_010_000), Micros(1_040_000));
+        let spans = Spans {
+            range: (a, b),
+            window: (Micros(1_020_000), Micros(1_030_000)),
+            matte: (Micros(1_010_000), Micros(1_035_001)),
+        };
+        let bg_all = background();
+        // The whole range in one batch, as before issue 20.
+        let placed = place(7, &sq, &clip, size, (a, b)).unwrap();
+        let bg = bg_all.window(a, Micros(b.0 + 1));
+        let whole = composite::composite(&bg, &placed.events, &frame, &params).unwrap();
+        let k = whole.events.window_range(spans.window.0, spans.window.1);
+        assert!(k.len() > 1000, "{}", k.len());
+        assert!(whole.labels[k.clone()].contains(&LABEL_BACKGROUND));
+        for piece in [1, 700, 4_000, 1_000_000] {
+            let mut stream = SnowStream::open(7, &sq, &clip, size, (a, b)).unwrap();
+            let mut read_bg = |t0, t1| Ok((bg_all.window(t0, t1), 3));
+            let (t0, t1) = (Micros(1_020_000), Micros(1_025_000));
+            let ms = MatteStream::new(size, t0, t1, params.presence()).unwrap();
+            let r = composite_pieces(&mut read_bg, &mut stream, &frame, &params, spans, ms, piece)
+                .unwrap();
+            assert_eq!(r.events, whole.events.slice(k.clone()), "piece {piece}");
+            assert_eq!(r.labels, whole.labels[k.clone()], "piece {piece}");
+            let matte =
+                crate::render::coverage_matte(&placed.events, size, t0, t1, params.presence())
+                    .unwrap();
+            assert_eq!(r.matte.covered_us, matte.covered_us, "piece {piece}");
+            assert!(matte.covered_us.iter().any(|&c| c > 0));
+            let w = spans.window;
+            assert_eq!(
+                r.snow_in_window,
+                placed.events.window_range(w.0, w.1).len() as u64
+            );
+            assert_eq!(
+                r.background_in_window,
+                bg.window_range(w.0, w.1).len() as u64
+            );
+            assert_eq!(stream.outside(), placed.outside, "piece {piece}");
+            let pieces = (b.0 + 1 - a.0).div_ceil(piece) as u64;
+            assert_eq!(r.background_outside, 3 * pieces);
+        }
+    }
+}
