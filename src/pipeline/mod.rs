@@ -73,6 +73,18 @@ impl PipelineError {
     }
 }
 
+/// Hand the pages of freed allocations back to the system (glibc keeps them in its
+/// arenas: after a sample's buffers are freed, the holes between live allocations would
+/// stay resident and add to the next sample's peak). A hint; nothing else changes.
+pub(crate) fn release_free_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: malloc_trim only returns free memory of the allocator to the kernel; it is
+    // thread-safe and leaves every live allocation alone.
+    unsafe {
+        libc::malloc_trim(0);
+    }
+}
+
 /// How to run.
 #[derive(Debug, Clone)]
 pub struct Options {

@@ -316,11 +316,13 @@ pub fn generate(
                         sample: sp,
                         draw_seed: recipe.seed,
                     };
-                    job.run(
+                    let r = job.run(
                         &work,
                         &seq_dir(&opts.out, s),
                         (crash_at == Some(k)).then_some(3),
-                    )
+                    );
+                    super::release_free_memory();
+                    r
                 };
                 let out = match r {
                     Ok(h) => Outcome::Done(entry(h)),
@@ -350,6 +352,7 @@ pub fn generate(
             .collect()
     });
     sources.release_clips();
+    super::release_free_memory();
     let _ = std::fs::remove_dir_all(&work);
     let mut manifest = Manifest {
         snowkey_version: crate::VERSION.to_string(),

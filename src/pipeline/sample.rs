@@ -154,6 +154,7 @@ impl SampleJob<'_> {
             range: (a, b),
             window: self.sample.window,
             matte: (t0 - Micros(l), t1 + Micros(l + 1)),
+            exposure: (t0, t1),
         };
         let frame = Frame {
             size,
@@ -169,14 +170,12 @@ impl SampleJob<'_> {
             let raw = file.read_window(t0, t1)?;
             Ok(crate::io::dsec::rectify(&raw, &bg.rectify))
         };
-        let matte = crate::render::MatteStream::new(size, t0, t1, pp)?;
         let st = super::streamed::composite_pieces(
             &mut read_bg,
             &mut snow,
             &frame,
             &params,
             spans,
-            matte,
             super::streamed::PIECE_US,
         )?;
         drop(frame);

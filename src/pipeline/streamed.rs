@@ -12,9 +12,10 @@ use crate::composite::{CompositeParams, Composited, Compositor, Frame};
 use crate::events::{Events, Micros};
 use crate::render::{Matte, MatteStream};
 
-/// Output µs per piece: about 4 ms of events (the demo's 640 x 480 snowfall: ~3e5 snow
-/// events, ~4 MB) against a sample range of ~30 ms.
-pub const PIECE_US: i64 = 4_000;
+/// Output µs per piece: 1 ms of events (the demo's 640 x 480 snowfall: ~9e4 snow events,
+/// ~1.2 MB) against a sample range of ~30 ms; what the compositor and the matte hold is
+/// then little more than their look-back `w + m` and `m` (~10 ms each).
+pub const PIECE_US: i64 = 1_000;
 
 /// The time spans of one sample, output µs.
 #[derive(Debug, Clone, Copy)]
@@ -25,6 +26,8 @@ pub struct Spans {
     pub window: (Micros, Micros),
     /// `[m0, m1)`: the placed snow the coverage matte reads.
     pub matte: (Micros, Micros),
+    /// `[t0, t1]`: the exposure of the coverage matte.
+    pub exposure: (Micros, Micros),
 }
 
 /// What the pieces leave.
@@ -45,14 +48,14 @@ pub struct Streamed {
 
 /// Composite `spans.range` in pieces of `piece_us`: `background(t0, t1)` gives the
 /// rectified background events of `[t0, t1)` and how many rectification dropped; `snow`
-/// the placed snow, whose events of `spans.matte` also feed `matte`.
+/// the placed snow, whose events of `spans.matte` also give the coverage matte of
+/// `spans.exposure`.
 pub fn composite_pieces(
     background: &mut dyn FnMut(Micros, Micros) -> Result<(Events, u64), PipelineError>,
     snow: &mut SnowStream,
     frame: &Frame,
     params: &CompositeParams,
     spans: Spans,
-    mut matte: MatteStream,
     piece_us: i64,
 ) -> Result<Streamed, PipelineError> {
     let (a, b) = spans.range;
@@ -60,19 +63,40 @@ pub fn composite_pieces(
     let (m0, m1) = spans.matte;
     let end = Micros(b.0.saturating_add(1));
     let piece = piece_us.max(1);
-    let mut c = Compositor::new(frame, params, 0)?;
+    let first_end = Micros(a.0.saturating_add(piece)).min(end);
+    let mut sn = snow.next((first_end < end).then_some(first_end))?;
+    // What the compositor and the matte hold, estimated from the first piece's rate, is
+    // reserved once (no regrowth, which would copy the buffers and leave holes behind).
+    let per_piece = sn.len() as f64 / (first_end.0 - a.0).max(1) as f64 * piece as f64;
+    let pp = params.presence();
+    let held = |span: i64| (per_piece * (span as f64 / piece as f64 + 3.0)) as usize;
+    let look_ahead = params
+        .overlap_window_us
+        .saturating_add(params.max_occlusion_us);
+    let mut c = Compositor::new(frame, params, held(look_ahead))?;
+    let mut matte = MatteStream::new(
+        frame.size,
+        spans.exposure.0,
+        spans.exposure.1,
+        pp,
+        held(pp.max_occlusion.0),
+    )?;
     let mut out = Composited::default();
     let mut r = Kept::default();
+    let kept = held(w1.0.saturating_sub(w0.0));
+    r.events = Events::with_capacity(kept);
+    r.labels.reserve(kept);
     let mut t0 = a;
     loop {
         let t1 = Micros(t0.0.saturating_add(piece)).min(end);
         let last = t1 >= end;
-        let sn = snow.next((!last).then_some(t1))?;
+        if t0 > a {
+            sn = snow.next((!last).then_some(t1))?;
+        }
         r.snow_in_window += sn.window_range(w0, w1).len() as u64;
         let mr = sn.window_range(m0, m1);
         matte.push_range(&sn, mr);
         c.push_snow(&sn)?;
-        drop(sn);
         if last {
             c.finish_snow();
         }
@@ -186,7 +210,9 @@ mod tests {
             range: (a, b),
             window: (Micros(1_020_000), Micros(1_030_000)),
             matte: (Micros(1_010_000), Micros(1_035_001)),
+            exposure: (Micros(1_020_000), Micros(1_025_000)),
         };
+        let (t0, t1) = spans.exposure;
         let bg_all = background();
         // The whole range in one batch, as before issue 20.
         let placed = place(7, &sq, &clip, size, (a, b)).unwrap();
@@ -198,10 +224,8 @@ mod tests {
         for piece in [1, 700, 4_000, 1_000_000] {
             let mut stream = SnowStream::open(7, &sq, &clip, size, (a, b)).unwrap();
             let mut read_bg = |t0, t1| Ok((bg_all.window(t0, t1), 3));
-            let (t0, t1) = (Micros(1_020_000), Micros(1_025_000));
-            let ms = MatteStream::new(size, t0, t1, params.presence()).unwrap();
-            let r = composite_pieces(&mut read_bg, &mut stream, &frame, &params, spans, ms, piece)
-                .unwrap();
+            let r =
+                composite_pieces(&mut read_bg, &mut stream, &frame, &params, spans, piece).unwrap();
             assert_eq!(r.events, whole.events.slice(k.clone()), "piece {piece}");
             assert_eq!(r.labels, whole.labels[k.clone()], "piece {piece}");
             let matte =

@@ -36,12 +36,14 @@ pub struct MatteStream {
 }
 
 impl MatteStream {
-    /// A matte of `[t0, t1]` (`t1 > t0`) for placed snow in a `size` frame.
+    /// A matte of `[t0, t1]` (`t1 > t0`) for placed snow in a `size` frame; `capacity`:
+    /// the events expected held at once (those of about `m`), reserved up front.
     pub fn new(
         size: SensorSize,
         t0: Micros,
         t1: Micros,
         params: PresenceParams,
+        capacity: usize,
     ) -> Result<Self, RenderError> {
         if t1 <= t0 {
             return Err(RenderError::Exposure { t0: t0.0, t1: t1.0 });
@@ -52,7 +54,7 @@ impl MatteStream {
             t0: t0.0,
             t1: t1.0,
             m: params.max_occlusion.0,
-            track: SnowTrack::new(size, params, 0),
+            track: SnowTrack::new(size, params, capacity),
             last_t: None,
             next: 0,
             cur: vec![(i64::MAX, i64::MIN); npx],
@@ -160,7 +162,7 @@ mod tests {
         let whole = covered_us(&ev, size, t0, t1, params);
         assert!(whole.iter().any(|&c| c > 0) && whole.iter().any(|&c| c < 15_000));
         for piece in [1usize, 37, 1_000, 50_000] {
-            let mut s = MatteStream::new(size, t0, t1, params).unwrap();
+            let mut s = MatteStream::new(size, t0, t1, params, piece.min(5_000)).unwrap();
             for k in (0..ev.len()).step_by(piece) {
                 s.push(&ev.slice(k..(k + piece).min(ev.len())));
             }
@@ -168,6 +170,6 @@ mod tests {
             assert_eq!(m.covered_us, whole, "piece {piece}");
             assert_eq!(m.exposure_us, 15_000);
         }
-        assert!(MatteStream::new(size, t1, t0, params).is_err());
+        assert!(MatteStream::new(size, t1, t0, params, 0).is_err());
     }
 }
