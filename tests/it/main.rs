@@ -36,6 +36,7 @@ mod inspect_formats;
 mod pipeline_dsec_layout;
 mod pipeline_generate;
 mod pipeline_lighting;
+mod pipeline_memory;
 mod pipeline_onnx;
 mod pipeline_recordings;
 mod recipe_validate;
