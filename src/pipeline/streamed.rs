@@ -243,7 +243,7 @@ mod tests {
                 bg.window_range(w.0, w.1).len() as u64
             );
             assert_eq!(stream.outside(), placed.outside, "piece {piece}");
-            let pieces = (b.0 + 1 - a.0).div_ceil(piece) as u64;
+            let pieces = ((b.0 + 1 - a.0 + piece - 1) / piece) as u64;
             assert_eq!(r.background_outside, 3 * pieces);
         }
     }
