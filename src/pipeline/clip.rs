@@ -178,7 +178,7 @@ impl ClipEvents {
             .collect();
         let data = match &self.data {
             ClipData::Memory(ev) => ReaderData::Memory(ev),
-            ClipData::Dsec(path) => ReaderData::Dsec(DsecEventFile::open(path)?),
+            ClipData::Dsec(path) => ReaderData::Dsec(Box::new(DsecEventFile::open(path)?)),
             ClipData::Stream(path, opts) => ReaderData::Held(stream_ranges(path, opts, &clipped)?),
         };
         Ok(RangeReader { clipped, data })
@@ -193,7 +193,7 @@ pub struct RangeReader<'a> {
 
 enum ReaderData<'a> {
     Memory(&'a Events),
-    Dsec(DsecEventFile),
+    Dsec(Box<DsecEventFile>),
     /// One batch per range, decoded when the reader was made.
     Held(Vec<Events>),
 }
