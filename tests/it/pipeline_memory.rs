@@ -46,7 +46,12 @@ fn write_dense(path: &Path) {
         for k in 0..PER_US {
             let h = (t * PER_US + k).wrapping_mul(0x9E37_79B9_7F4A_7C15u64 as i64) as u64;
             let px = (h >> 20) % (640 * 480);
-            ev.push((px % 640) as u16, (px / 640) as u16, t, ((h >> 7) & 1) as u8);
+            ev.push(
+                (px % 640) as u16,
+                (px / 640) as u16,
+                t,
+                ((h >> 7) & 1) as u8,
+            );
         }
         if ev.len() >= 1 << 20 {
             sink.write(&ev).unwrap();
