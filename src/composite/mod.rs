@@ -328,10 +328,12 @@ fn composite_measured(
     // caches. Fresh pages are not: the kernel zeroes them through the cache on the first
     // touch, and streaming the stores then measured slower.
     c.set_streaming_stores(reused && n > STREAMING_STORES_ABOVE);
+    if let Some((t0, t1)) = exposure {
+        c.measure_coverage(t0, t1);
+    }
     c.push_snow(snow)?;
     c.finish_snow();
-    let covered = exposure.map(|(t0, t1)| c.snow_covered_us(t0, t1));
     c.run_background(bg, true, out)?;
     c.finish(out);
-    Ok(covered)
+    Ok(c.take_coverage())
 }

@@ -226,10 +226,22 @@ impl SnowTrack {
     /// Drop the events before global index `g`, but never one that an OFF still to come
     /// could pair with (time `>= t_last - m`).
     pub fn evict_before(&mut self, g: u64) {
-        let Some(&last) = self.t.last() else { return };
+        let n = self.evictable(g);
+        self.drain_front(n);
+    }
+
+    /// How many held events [`SnowTrack::evict_before`]`(g)` drops: those before `g` whose
+    /// ends are final (time `< t_last - m`).
+    pub fn evictable(&self, g: u64) -> usize {
+        let Some(&last) = self.t.last() else { return 0 };
         let keep_t = last.saturating_sub(self.m);
         let by_time = self.t.partition_point(|&t| t < keep_t) as u64;
-        let n = (g.saturating_sub(self.base)).min(by_time) as usize;
+        (g.saturating_sub(self.base)).min(by_time) as usize
+    }
+
+    /// Drop the first `n` held events (at most [`SnowTrack::evictable`] of them, or their
+    /// pairing would be lost).
+    fn drain_front(&mut self, n: usize) {
         if n == 0 {
             return;
         }
@@ -363,87 +375,152 @@ impl SnowTrack {
     /// [`covered_us`] of the held events: per pixel, the microseconds of `[t0, t1]` covered
     /// by the union of their occluded intervals. Exact when the track holds every event
     /// within `max(w, m)` before `t0` and after `t1` (the ends of those events are
-    /// final), as the compositor's does once all the snow of a range is pushed: the matte
-    /// of an exposure and the event rules then share one pass of pairing.
+    /// final).
     pub fn covered_us(&self, t0: Micros, t1: Micros) -> Vec<u32> {
-        let npx = self.pending.len();
-        let (t0, t1) = (t0.0, t1.0);
-        let span = t1.saturating_sub(t0);
-        if span <= 0 {
-            return vec![0; npx];
-        }
-        if span >= u32::MAX as i64 {
-            return self.covered_wide(t0, t1);
-        }
+        let mut acc = Coverage::new(self, t0, t1);
         // Only events whose interval `[t - w, end]` (end <= t + max(w, m)) meets [t0, t1].
         let back = self.w.max(self.m);
-        let lo = self.t.partition_point(|&t| t < t0.saturating_sub(back));
-        let hi = self.t.partition_point(|&t| t.saturating_sub(self.w) <= t1);
-        // Per pixel the current merged interval, clipped to [t0, t1] and relative to t0
-        // (start in the high half, end in the low half): half the memory of absolute
-        // pairs, so the table stays closer to the cache. Starts arrive in
-        // non-decreasing order, and clipping keeps that order and every union's measure.
-        const EMPTY: u64 = u64::MAX;
-        let mut cur = vec![EMPTY; npx];
-        let mut covered = vec![0u32; npx];
-        for i in lo..hi.max(lo) {
-            let b = self.end[i];
-            if b < t0 {
-                continue;
+        let lo = self.t.partition_point(|&t| t < t0.0.saturating_sub(back));
+        let hi = self
+            .t
+            .partition_point(|&t| t.saturating_sub(self.w) <= t1.0);
+        acc.feed(self, lo..hi.max(lo));
+        acc.finish()
+    }
+}
+
+/// The coverage of one exposure `[t0, t1]`, accumulated from a [`SnowTrack`]'s events in
+/// stream order once their ends are final (before they are evicted, then the rest at the
+/// end): the per-pixel union of the occluded intervals, measured within the exposure. The
+/// compositor keeps one when asked ([`super::Compositor::measure_coverage`]), so a sample's
+/// matte and its event rules share one pass of pairing, in bounded memory.
+#[derive(Debug, Clone)]
+pub struct Coverage {
+    width: usize,
+    w: i64,
+    t0: i64,
+    t1: i64,
+    runs: Runs,
+}
+
+/// Per pixel the current merged interval and the covered time so far.
+#[derive(Debug, Clone)]
+enum Runs {
+    /// Exposures under 2^32 µs: the interval clipped to `[t0, t1]`, relative to `t0`, start
+    /// in the high half and end in the low half (8 bytes a pixel, so the table stays
+    /// closer to the cache); clipping keeps the starts' order and every union's measure.
+    Narrow { cur: Vec<u64>, covered: Vec<u32> },
+    /// Longer exposures: absolute clipped intervals.
+    Wide {
+        cur: Vec<(i64, i64)>,
+        covered: Vec<u64>,
+    },
+}
+
+const EMPTY: u64 = u64::MAX;
+
+impl Coverage {
+    /// Nothing covered yet, for the pixels of `track`'s sensor. An empty or reversed
+    /// exposure covers nothing.
+    pub fn new(track: &SnowTrack, t0: Micros, t1: Micros) -> Self {
+        let npx = track.pending.len();
+        let span = t1.0.saturating_sub(t0.0);
+        let runs = if span < u32::MAX as i64 {
+            Runs::Narrow {
+                cur: vec![EMPTY; npx],
+                covered: vec![0; npx],
             }
-            let a = (self.t[i].saturating_sub(self.w).max(t0) - t0) as u32;
-            let b = (b.min(t1) - t0) as u32;
-            let px = self.y[i] as usize * self.width + self.x[i] as usize;
-            let c = &mut cur[px];
-            if *c == EMPTY {
-                *c = (a as u64) << 32 | b as u64;
-                continue;
+        } else {
+            Runs::Wide {
+                cur: vec![(i64::MAX, i64::MIN); npx],
+                covered: vec![0; npx],
             }
-            let (ca, cb) = ((*c >> 32) as u32, *c as u32);
-            if a <= cb {
-                *c = (ca as u64) << 32 | cb.max(b) as u64;
-            } else {
-                covered[px] += cb - ca;
-                *c = (a as u64) << 32 | b as u64;
-            }
+        };
+        Self {
+            width: track.width,
+            w: track.w,
+            t0: t0.0,
+            t1: t1.0,
+            runs,
         }
-        for (px, &c) in cur.iter().enumerate() {
-            if c != EMPTY {
-                covered[px] += c as u32 - (c >> 32) as u32;
-            }
-        }
-        covered
     }
 
-    /// [`SnowTrack::covered_us`] for an exposure of 2^32 µs or more (absolute times).
-    #[cold]
-    fn covered_wide(&self, t0: i64, t1: i64) -> Vec<u32> {
-        let npx = self.pending.len();
-        let mut covered = vec![0u64; npx];
-        let mut cur: Vec<(i64, i64)> = vec![(i64::MAX, i64::MIN); npx];
-        let measure = |(a, b): (i64, i64)| -> u64 { (b.min(t1) - a.max(t0)).max(0) as u64 };
-        for i in 0..self.len() {
-            let px = self.y[i] as usize * self.width + self.x[i] as usize;
-            let (a, b) = self.interval_at(i);
-            let c = &mut cur[px];
-            if c.1 == i64::MIN {
-                *c = (a, b);
-            } else if a <= c.1 {
-                c.1 = c.1.max(b);
-            } else {
-                covered[px] += measure(*c);
-                *c = (a, b);
+    /// Merge the held events `range` (local positions, the next ones of the stream; their
+    /// ends final) into the per-pixel runs.
+    pub fn feed(&mut self, tr: &SnowTrack, range: std::ops::Range<usize>) {
+        let (t0, t1, w, width) = (self.t0, self.t1, self.w, self.width);
+        if t1 <= t0 {
+            return;
+        }
+        match &mut self.runs {
+            Runs::Narrow { cur, covered } => {
+                for i in range {
+                    let (a, b) = (tr.t[i].saturating_sub(w), tr.end[i]);
+                    if b < t0 || a > t1 {
+                        continue;
+                    }
+                    let a = (a.max(t0) - t0) as u32;
+                    let b = (b.min(t1) - t0) as u32;
+                    let px = tr.y[i] as usize * width + tr.x[i] as usize;
+                    let c = &mut cur[px];
+                    if *c == EMPTY {
+                        *c = (a as u64) << 32 | b as u64;
+                        continue;
+                    }
+                    let (ca, cb) = ((*c >> 32) as u32, *c as u32);
+                    if a <= cb {
+                        *c = (ca as u64) << 32 | cb.max(b) as u64;
+                    } else {
+                        covered[px] += cb - ca;
+                        *c = (a as u64) << 32 | b as u64;
+                    }
+                }
+            }
+            Runs::Wide { cur, covered } => {
+                for i in range {
+                    let (a, b) = (tr.t[i].saturating_sub(w), tr.end[i]);
+                    if b < t0 || a > t1 {
+                        continue;
+                    }
+                    let (a, b) = (a.max(t0), b.min(t1));
+                    let px = tr.y[i] as usize * width + tr.x[i] as usize;
+                    let c = &mut cur[px];
+                    if c.1 == i64::MIN {
+                        *c = (a, b);
+                    } else if a <= c.1 {
+                        c.1 = c.1.max(b);
+                    } else {
+                        covered[px] += (c.1 - c.0) as u64;
+                        *c = (a, b);
+                    }
+                }
             }
         }
-        for (px, c) in cur.iter().enumerate() {
-            if c.1 != i64::MIN {
-                covered[px] += measure(*c);
+    }
+
+    /// Per pixel (row-major) the covered microseconds of `[t0, t1]`.
+    pub fn finish(self) -> Vec<u32> {
+        match self.runs {
+            Runs::Narrow { cur, mut covered } => {
+                for (px, &c) in cur.iter().enumerate() {
+                    if c != EMPTY {
+                        covered[px] += c as u32 - (c >> 32) as u32;
+                    }
+                }
+                covered
+            }
+            Runs::Wide { cur, mut covered } => {
+                for (px, c) in cur.iter().enumerate() {
+                    if c.1 != i64::MIN {
+                        covered[px] += (c.1 - c.0) as u64;
+                    }
+                }
+                covered
+                    .into_iter()
+                    .map(|c| c.min(u32::MAX as u64) as u32)
+                    .collect()
             }
         }
-        covered
-            .into_iter()
-            .map(|c| c.min(u32::MAX as u64) as u32)
-            .collect()
     }
 }
 

@@ -13,7 +13,7 @@
 //! `t` has been applied, and the union of those covers `t` iff their largest end does).
 
 use super::merge::{Cursor, PixelState, BLOCK};
-use super::presence::{SnowTrack, MAX_HELD};
+use super::presence::{Coverage, SnowTrack, MAX_HELD};
 use super::rules::pixel_flags;
 use super::{CompositeError, CompositeParams, Composited, Counts, Frame};
 use crate::events::{Events, EventsError, Micros, SensorSize};
@@ -38,6 +38,8 @@ pub struct Compositor {
     bg_done: bool,
     snow_done: bool,
     counts: Counts,
+    /// The coverage of one exposure, when asked for.
+    coverage: Option<Coverage>,
 }
 
 impl Compositor {
@@ -106,6 +108,7 @@ impl Compositor {
             bg_done: false,
             snow_done: false,
             counts: Counts::default(),
+            coverage: None,
         })
     }
 
@@ -124,6 +127,7 @@ impl Compositor {
         self.bg_done = false;
         self.snow_done = false;
         self.counts = Counts::default();
+        self.coverage = None;
     }
 
     /// Counts so far.
@@ -178,14 +182,23 @@ impl Compositor {
         Ok(())
     }
 
-    /// [`SnowTrack::covered_us`] of the snow pushed so far: the coverage matte of exposure
-    /// `[t0, t1]` from the same presence intervals the event rules use. Exact once the snow
-    /// of the exposure's range (`max(w, m)` before `t0` and after `t1`) is all pushed
-    /// and none was evicted, i.e. after [`finish_snow`](Self::finish_snow) and before any
-    /// background is processed.
-    pub(crate) fn snow_covered_us(&self, t0: Micros, t1: Micros) -> Vec<u32> {
-        debug_assert!(self.snow_done && self.track.base() == 0);
-        self.track.covered_us(t0, t1)
+    /// Measure the coverage of exposure `[t0, t1]` from the snow to be pushed (call before
+    /// the first snow; [`take_coverage`](Self::take_coverage) after [`finish`](Self::finish)):
+    /// the coverage matte from the same presence pairing the event rules use, each event
+    /// merged once its end is final, before it is evicted, so memory stays bounded. Exact
+    /// when the snow pushed holds every event within `max(w, m)` of the exposure.
+    pub fn measure_coverage(&mut self, t0: Micros, t1: Micros) {
+        debug_assert!(self.track.is_empty() && self.track.base() == 0);
+        self.coverage = Some(Coverage::new(&self.track, t0, t1));
+    }
+
+    /// The coverage asked for with [`measure_coverage`](Self::measure_coverage), per pixel
+    /// (row-major) the covered microseconds of the exposure; `None` if none was asked for.
+    /// Call once the snow is finished.
+    pub fn take_coverage(&mut self) -> Option<Vec<u32>> {
+        let mut acc = self.coverage.take()?;
+        acc.feed(&self.track, 0..self.track.len());
+        Some(acc.finish())
     }
 
     /// Append the next batch of background events.
@@ -303,6 +316,10 @@ impl Compositor {
         self.bg_buf.retain_by_index(|i| i >= end);
         self.bg_base += end as u64;
         let consumed = self.cur.apply.min(self.cur.emit);
+        let n = self.track.evictable(consumed);
+        if let Some(acc) = &mut self.coverage {
+            acc.feed(&self.track, 0..n);
+        }
         self.track.evict_before(consumed);
         out.counts = self.counts;
     }

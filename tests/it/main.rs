@@ -40,6 +40,7 @@ mod pipeline_dsec_layout;
 mod pipeline_generate;
 mod pipeline_inputs;
 mod pipeline_lighting;
+mod pipeline_memory;
 mod pipeline_onnx;
 mod pipeline_recordings;
 mod pipeline_synthetic;
