@@ -75,11 +75,19 @@ fn xyt_views_and_sheet_render() {
             .assert()
             .success();
         let img = image::open(&out).unwrap().into_rgb8();
-        let lit = img
+        // Event dots in the polarity colours (viz::ON red, viz::OFF blue), blended.
+        let off = img
             .pixels()
-            .filter(|p| p.0 == snowkey::stats::viz::OFF || p.0[2] > 100)
+            .filter(|p| p.0[2] > 150 && p.0[0] < 120)
             .count();
-        assert!(lit > 50, "{view}: {lit} event pixels");
+        let on = img
+            .pixels()
+            .filter(|p| p.0[0] > 150 && p.0[2] < 120)
+            .count();
+        // Both polarities drawn, and a scatter of events, not a filled plot.
+        let total = (img.width() * img.height()) as usize;
+        assert!(off > 20 && on > 20, "{view}: {off} OFF and {on} ON pixels");
+        assert!(off + on < total / 2, "{view}: {} of {total} pixels lit", off + on);
     }
     let out = ds.path().join("sheet.png");
     snowkey()
