@@ -5,6 +5,8 @@
 //! per event, ~250 MB here) would take.
 
 use crate::pipeline_common::*;
+use crate::rss_common::peak_rss_kb_in;
+use std::ffi::OsStr;
 
 use snowkey::io::{create_sink, Format};
 use snowkey::{Events, SensorSize};
@@ -62,29 +64,21 @@ fn write_dense(path: &Path) {
     sink.finish().unwrap();
 }
 
-/// Peak RSS (kB) of `snowkey generate r.toml ARGS` in `dir`, by `/usr/bin/time -f %M`.
-fn generate_peak_rss_kb(dir: &Path, args: &[&str]) -> u64 {
-    let out = std::process::Command::new("/usr/bin/time")
-        .args(["-f", "peak_rss_kb=%M"])
-        .arg(assert_cmd::cargo::cargo_bin("snowkey"))
-        .args(["generate", "r.toml"])
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("/usr/bin/time (Debian package `time`)");
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{err}");
-    err.lines()
-        .find_map(|l| l.strip_prefix("peak_rss_kb="))
-        .and_then(|v| v.trim().parse().ok())
-        .unwrap_or_else(|| panic!("no peak RSS in {err}"))
-}
-
 #[test]
 fn a_dense_sample_peaks_far_below_its_range_of_events() {
     let d = setup(DENSE);
     write_dense(&d.path().join("snow.h5"));
-    let kb = generate_peak_rss_kb(d.path(), &["--out", "o", "--no-stats", "--jobs", "1"]);
+    let args = [
+        "generate",
+        "r.toml",
+        "--out",
+        "o",
+        "--no-stats",
+        "--jobs",
+        "1",
+    ]
+    .map(OsStr::new);
+    let kb = peak_rss_kb_in(Some(d.path()), &args);
     let meta = metas(&d.path().join("o"));
     let m = meta.values().next().expect("one sample");
     let c = &m["counts"];

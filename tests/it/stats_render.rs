@@ -87,7 +87,11 @@ fn xyt_views_and_sheet_render() {
         // Both polarities drawn, and a scatter of events, not a filled plot.
         let total = (img.width() * img.height()) as usize;
         assert!(off > 20 && on > 20, "{view}: {off} OFF and {on} ON pixels");
-        assert!(off + on < total / 2, "{view}: {} of {total} pixels lit", off + on);
+        assert!(
+            off + on < total / 2,
+            "{view}: {} of {total} pixels lit",
+            off + on
+        );
     }
     let out = ds.path().join("sheet.png");
     snowkey()

@@ -3,15 +3,23 @@
 #![allow(dead_code)]
 
 use std::ffi::OsStr;
+use std::path::Path;
 
 /// Run `snowkey ARGS` under `/usr/bin/time`; its peak RSS in kB (success required).
 pub fn peak_rss_kb(args: &[&OsStr]) -> u64 {
-    let out = std::process::Command::new("/usr/bin/time")
-        .args(["-f", "peak_rss_kb=%M"])
+    peak_rss_kb_in(None, args)
+}
+
+/// [`peak_rss_kb`] with the child's working directory `dir`.
+pub fn peak_rss_kb_in(dir: Option<&Path>, args: &[&OsStr]) -> u64 {
+    let mut cmd = std::process::Command::new("/usr/bin/time");
+    cmd.args(["-f", "peak_rss_kb=%M"])
         .arg(assert_cmd::cargo::cargo_bin("snowkey"))
-        .args(args)
-        .output()
-        .expect("/usr/bin/time (Debian package `time`)");
+        .args(args);
+    if let Some(d) = dir {
+        cmd.current_dir(d);
+    }
+    let out = cmd.output().expect("/usr/bin/time (Debian package `time`)");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
     err.lines()
