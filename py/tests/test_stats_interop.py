@@ -135,7 +135,9 @@ def test_html_report_is_self_contained(report):
         img = Image.open(io.BytesIO(base64.b64decode(src[len(prefix):])))
         assert img.format == "PNG" and img.size[0] > 50 and img.size[1] > 50
         # Not a blank image: the plot or sheet has content.
-        assert len(np.unique(np.asarray(img.convert("RGB")).reshape(-1, 3), axis=0)) > 3
+        # (Colours packed into one integer: np.unique(axis=0) on rows is far slower.)
+        rgb = np.asarray(img.convert("RGB")).reshape(-1, 3).astype(np.uint32)
+        assert len(np.unique(rgb[:, 0] << 16 | rgb[:, 1] << 8 | rgb[:, 2])) > 3
     md = (out / "report.md").read_text()
     for f in ["plots/occluded_histogram.png", "contact_sheet.png"]:
         assert f in md and (out / f).is_file()
