@@ -61,6 +61,10 @@ models/tiny_dpt.onnx: py/make_tiny_dpt.py | venv
 models/vit_dpt_like.onnx: py/make_tiny_dpt.py | venv
 	$(PY) py/make_tiny_dpt.py --kind vit --out $@
 
+# The same graph with one transformer block instead of 12, for bench-smoke.
+models/vit_dpt_smoke.onnx: py/make_tiny_dpt.py | venv
+	$(PY) py/make_tiny_dpt.py --kind vit --blocks 1 --out $@
+
 test-rust: setup models
 	ORT_DYLIB_PATH="$(ORT_LIB)" cargo test --release
 
@@ -103,10 +107,12 @@ bench: setup models/vit_dpt_like.onnx
 	ORT_DYLIB_PATH="$(ORT_LIB)" cargo bench --bench '*'
 
 # Every bench once, briefly, through criterion's analysis, plots and reports (CI runs it;
-# `cargo bench -- --test` would skip the reports), with the composite inputs scaled down.
-bench-smoke: setup models/vit_dpt_like.onnx
-	ORT_DYLIB_PATH="$(ORT_LIB)" SNOWKEY_BENCH_SCALE=0.05 cargo bench --bench '*' -- \
-	  --warm-up-time 0.05 --measurement-time 0.1 --sample-size 10
+# `cargo bench -- --test` would skip the reports), with every bench's inputs scaled down
+# (SNOWKEY_BENCH_SCALE, benches/common/report.rs) and the reports in their own folder
+# (CRITERION_HOME), so that a smoke run never becomes the baseline `make bench` compares to.
+bench-smoke: setup models/vit_dpt_smoke.onnx
+	ORT_DYLIB_PATH="$(ORT_LIB)" SNOWKEY_BENCH_SCALE=0.05 CRITERION_HOME=$(abspath target/criterion-smoke) \
+	  cargo bench --bench '*' -- --warm-up-time 0.05 --measurement-time 0.1 --sample-size 10
 
 clean:
 	cargo clean

@@ -24,12 +24,7 @@ use std::sync::OnceLock;
 const W: u16 = 640;
 const H: u16 = 480;
 
-fn scale() -> f64 {
-    std::env::var("SNOWKEY_BENCH_SCALE")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1.0)
-}
+use report::scale;
 
 /// Background, worst case: uniform random pixels, sorted times over `span_us`.
 fn background_uniform(n: usize, span_us: i64, seed: u64) -> Events {

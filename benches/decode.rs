@@ -2,6 +2,7 @@
 //! event synthetic stream with vectors, the two real fixtures, DAT, CSV and NumPy.
 //!
 //! `cargo bench --bench decode -- --warm-up-time 1 --measurement-time 3`
+//! (`SNOWKEY_BENCH_SCALE` scales the synthetic streams: `benches/common/report.rs`.)
 
 #[path = "common/cputime.rs"]
 mod cputime;
@@ -20,7 +21,10 @@ use snowkey::{Events, SensorSize};
 use std::hint::black_box;
 use std::path::PathBuf;
 
-const N: usize = 10_000_000;
+/// Events of the synthetic stream: 10 M (scaled in smoke runs).
+fn n_synth() -> usize {
+    report::scaled(10_000_000, 10_000)
+}
 
 type C = Criterion<CpuTime>;
 const HD: SensorSize = SensorSize::new(1280, 720);
@@ -31,21 +35,22 @@ fn payload(bytes: &[u8]) -> &[u8] {
 }
 
 fn bench_synthetic(c: &mut C) {
-    let ev = synthetic_stream(N, 7, &SynthOptions::default());
+    let n = n_synth();
+    let ev = synthetic_stream(n, 7, &SynthOptions::default());
     let evt3 = encode_evt3(&ev, HD).unwrap();
     let mut evt2 = Vec::new();
     Evt2Encoder::new().encode(&ev, &mut evt2);
     let mut g = c.benchmark_group("decode_synthetic_10M");
     g.sample_size(10);
-    g.throughput(Throughput::Elements(N as u64));
-    let mut out = Events::with_capacity(N);
+    g.throughput(Throughput::Elements(n as u64));
+    let mut out = Events::with_capacity(n);
     let data3 = payload(&evt3);
     g.bench_function("evt3", |b| {
         b.iter(|| {
             out.clear();
             let mut d = Evt3Decoder::new(HD);
             d.decode(black_box(data3), &mut out);
-            assert_eq!(out.len(), N);
+            assert_eq!(out.len(), n);
         })
     });
     g.bench_function("evt2", |b| {
@@ -53,7 +58,7 @@ fn bench_synthetic(c: &mut C) {
             out.clear();
             let mut d = Evt2Decoder::new(HD);
             d.decode(black_box(&evt2), &mut out);
-            assert_eq!(out.len(), N, "evt2");
+            assert_eq!(out.len(), n, "evt2");
         })
     });
     let mut dat = Vec::new();
@@ -63,7 +68,7 @@ fn bench_synthetic(c: &mut C) {
             out.clear();
             let mut d = DatDecoder::new(HD);
             d.decode(black_box(&dat), &mut out);
-            assert_eq!(out.len(), N, "dat");
+            assert_eq!(out.len(), n, "dat");
         })
     });
     g.finish();
@@ -113,7 +118,7 @@ fn bench_fixtures(c: &mut C) {
 
 /// Whole-file reads through `read_all` (file I/O, blocks, batches) for each format.
 fn bench_files(c: &mut C) {
-    let n = 1_000_000;
+    let n = report::scaled(1_000_000, 10_000);
     let ev = synthetic_stream(n, 9, &SynthOptions::default());
     let dir = tempfile::tempdir().unwrap();
     let mut g = c.benchmark_group("read_all_1M");

@@ -4,6 +4,7 @@
 //! The read file is `target/dsec_bench/synth_1e7.h5` (1e7 events at 1.5 Mev/s, written by
 //! this bench with snowkey's writer if missing; `DSEC_BENCH_FILE` overrides it). Compare
 //! with `scripts/dsec_py_bench.py` on the same file (`make bench-dsec` runs both).
+//! `SNOWKEY_BENCH_SCALE` scales the file and the writes (`benches/common/report.rs`).
 
 #[path = "common/report.rs"]
 mod report;
@@ -60,10 +61,22 @@ fn bench_file() -> PathBuf {
     if let Ok(p) = std::env::var("DSEC_BENCH_FILE") {
         return PathBuf::from(p);
     }
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/dsec_bench/synth_1e7.h5");
+    // A smoke run (`SNOWKEY_BENCH_SCALE` < 1) reads a smaller file of its own.
+    let n = report::scaled(N_FILE as usize, 100_000) as u64;
+    let name = if n == N_FILE {
+        "synth_1e7.h5".to_string()
+    } else {
+        format!("synth_{n}.h5")
+    };
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("target/dsec_bench")
+        .join(name);
     if !p.exists() {
         std::fs::create_dir_all(p.parent().unwrap()).unwrap();
-        write_file(&p, N_FILE);
+        // Written under a temporary name first: an interrupted run leaves no short file.
+        let part = p.with_extension("h5.part");
+        write_file(&part, n);
+        std::fs::rename(&part, &p).unwrap();
     }
     p
 }
@@ -95,7 +108,7 @@ fn reads(c: &mut Criterion) {
 
 fn writes(c: &mut Criterion) {
     let dir = tempfile::tempdir().unwrap();
-    let n = 1_000_000u64;
+    let n = report::scaled(1_000_000, 10_000) as u64;
     let batches: Vec<Events> = (0..n / 65536 + 1)
         .map(|i| synth(i * 65536, ((i + 1) * 65536).min(n)))
         .collect();

@@ -2,6 +2,8 @@
 //! brightness, matte, blend, PNG encode), its parts, and depth inference per preset size
 //! with a model of DPT-like cost (py/make_tiny_dpt.py --kind vit; generated on first use
 //! into models/vit_dpt_like.onnx). Set SNOWKEY_BENCH_DEPTH=0 to skip the inference group.
+//! A smoke run (`SNOWKEY_BENCH_SCALE` < 1) scales the snow events and runs the inference
+//! on a one-block model of the same graph (models/vit_dpt_smoke.onnx, `--blocks 1`).
 
 #[path = "common/cputime.rs"]
 mod cputime;
@@ -20,7 +22,6 @@ use snowkey::io::images::{self, Rgb};
 use snowkey::render::{self, Blend, FrameParams, SnowLight};
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
-use std::time::Duration;
 
 fn frame_1440() -> Rgb {
     let (w, h) = (1440, 1080);
@@ -36,12 +37,14 @@ fn frame_1440() -> Rgb {
     img
 }
 
-/// About 1.3 M snow events over 100 ms, as the snowfall simulator gives at 640 x 480.
+/// About 1.3 M snow events over 100 ms, as the snowfall simulator gives at 640 x 480
+/// (scaled in smoke runs).
 fn snow() -> Events {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let mut e = Events::with_capacity(1_300_000);
+    let n = report::scaled(1_300_000, 10_000);
+    let mut e = Events::with_capacity(n);
     let mut t = 0i64;
-    for _ in 0..1_300_000 {
+    for _ in 0..n {
         t += rng.random_range(0..2) as i64 * (rng.random_range(0..10) == 0) as i64;
         let x = rng.random_range(0..640u16);
         let y = rng.random_range(0..480u16);
@@ -74,7 +77,7 @@ fn frame_side(c: &mut Criterion) {
         blend: Blend::Over,
     };
     let mut g = c.benchmark_group("frame_side_640x480");
-    g.sample_size(20).measurement_time(Duration::from_secs(5));
+    report::full_run(&mut g, 20, 5);
     g.bench_function("whole frame side", |b| {
         b.iter(|| {
             let j = calib::warp_to_event_view(&big, &h, (640, 480));
@@ -132,7 +135,7 @@ fn cpu_time_per_frame(
     p: &FrameParams,
 ) {
     let size = SensorSize::new(640, 480);
-    let n = 10;
+    let n = if report::smoke() { 1 } else { 10 };
     let Some(start) = thread_cpu_ns() else { return };
     let mut parts = [0u64; 5];
     for _ in 0..n {
@@ -184,11 +187,16 @@ fn python() -> String {
 
 fn dpt_like_model() -> PathBuf {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let model = root.join("models/vit_dpt_like.onnx");
+    let (file, blocks) = if report::smoke() {
+        ("models/vit_dpt_smoke.onnx", "1")
+    } else {
+        ("models/vit_dpt_like.onnx", "12")
+    };
+    let model = root.join(file);
     if !model.is_file() {
         let st = std::process::Command::new(python())
             .arg(root.join("py/make_tiny_dpt.py"))
-            .args(["--kind", "vit", "--out"])
+            .args(["--kind", "vit", "--blocks", blocks, "--out"])
             .arg(&model)
             .status()
             .expect("run py/make_tiny_dpt.py (set SNOWKEY_PYTHON or `make venv`)");
@@ -203,7 +211,7 @@ fn depth_inference(c: &mut Criterion) {
     }
     let model = dpt_like_model();
     let mut g = c.benchmark_group("depth_inference_vit_b16_1thread");
-    g.sample_size(10).measurement_time(Duration::from_secs(10));
+    report::full_run(&mut g, 10, 10);
     for preset in [
         Preset::midas_small(),
         Preset::dpt(),

@@ -1,5 +1,7 @@
 //! Simulator throughput (one core: the simulators are single-threaded).
 //! `cargo bench --bench simulate -- --warm-up-time 1 --measurement-time 3`
+//! A smoke run (`SNOWKEY_BENCH_SCALE` < 1, `benches/common/report.rs`) simulates a
+//! scaled snowfall duration and runs the CPU-time summaries briefly.
 
 #[path = "common/report.rs"]
 mod report;
@@ -18,6 +20,20 @@ fn snow_events(p: &SnowParams) -> u64 {
     n
 }
 
+/// The simulated snowfall's duration: 100 ms (scaled in smoke runs).
+fn duration() -> Micros {
+    Micros(report::scaled(100_000, 5_000) as i64)
+}
+
+/// CPU seconds each summary of `cpu_throughput` runs for (`full` in a full run).
+fn summary_cpu_s(full: f64) -> f64 {
+    if report::smoke() {
+        0.2
+    } else {
+        full
+    }
+}
+
 fn bench_snow(c: &mut Criterion) {
     let mut g = c.benchmark_group("simulate_snow");
     g.sample_size(10);
@@ -26,7 +42,7 @@ fn bench_snow(c: &mut Criterion) {
         ("1280x720_100ms_density600", 600.0),
     ] {
         let p = SnowParams {
-            duration: Micros(100_000),
+            duration: duration(),
             density,
             ..SnowParams::default()
         };
@@ -97,7 +113,7 @@ fn thread_cpu_s() -> Option<f64> {
 fn cpu_throughput(_c: &mut Criterion) {
     for density in [150.0, 600.0] {
         let p = SnowParams {
-            duration: Micros(100_000),
+            duration: duration(),
             density,
             ..SnowParams::default()
         };
@@ -105,7 +121,7 @@ fn cpu_throughput(_c: &mut Criterion) {
             return;
         };
         let (mut n, mut runs) = (0u64, 0);
-        while thread_cpu_s().unwrap_or(f64::MAX) - c0 < 4.0 {
+        while thread_cpu_s().unwrap_or(f64::MAX) - c0 < summary_cpu_s(4.0) {
             n += snow_events(&p);
             runs += 1;
         }
@@ -121,7 +137,7 @@ fn cpu_throughput(_c: &mut Criterion) {
     let frames = gradient_frames(size);
     let Some(c0) = thread_cpu_s() else { return };
     let (mut runs, mut events) = (0u64, 0usize);
-    while thread_cpu_s().unwrap_or(f64::MAX) - c0 < 3.0 {
+    while thread_cpu_s().unwrap_or(f64::MAX) - c0 < summary_cpu_s(3.0) {
         events = run_camera(size, &frames);
         runs += 1;
     }
