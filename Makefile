@@ -110,9 +110,12 @@ bench: setup models/vit_dpt_like.onnx
 # `cargo bench -- --test` would skip the reports), with every bench's inputs scaled down
 # (SNOWKEY_BENCH_SCALE, benches/common/report.rs) and the reports in their own folder
 # (CRITERION_HOME), so that a smoke run never becomes the baseline `make bench` compares to.
+# 1000 bootstrap resamples instead of 100 000: the same analysis and plots (the plots' KDEs
+# of 100 000 resamples took ~4 s of every bench's ~5 s).
 bench-smoke: setup models/vit_dpt_smoke.onnx
 	ORT_DYLIB_PATH="$(ORT_LIB)" SNOWKEY_BENCH_SCALE=0.05 CRITERION_HOME=$(abspath target/criterion-smoke) \
-	  cargo bench --bench '*' -- --warm-up-time 0.05 --measurement-time 0.1 --sample-size 10
+	  cargo bench --bench '*' -- --warm-up-time 0.05 --measurement-time 0.1 --sample-size 10 \
+	  --nresamples 1000
 
 clean:
 	cargo clean
