@@ -98,6 +98,14 @@ impl Events {
         self.p.push(p);
     }
 
+    /// Append the events `other[range]`.
+    pub fn extend_from_range(&mut self, other: &Events, range: std::ops::Range<usize>) {
+        self.x.extend_from_slice(&other.x[range.clone()]);
+        self.y.extend_from_slice(&other.y[range.clone()]);
+        self.t.extend_from_slice(&other.t[range.clone()]);
+        self.p.extend_from_slice(&other.p[range]);
+    }
+
     /// Append all events of `other`.
     pub fn extend_from(&mut self, other: &Events) {
         self.x.extend_from_slice(&other.x);

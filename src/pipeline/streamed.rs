@@ -137,22 +137,11 @@ struct Kept {
     background_outside: u64,
 }
 
-/// Append `src[range]` to `dst`.
-fn append(dst: &mut Events, src: &Events, range: std::ops::Range<usize>) {
-    if range.is_empty() {
-        return;
-    }
-    dst.x.extend_from_slice(&src.x[range.clone()]);
-    dst.y.extend_from_slice(&src.y[range.clone()]);
-    dst.t.extend_from_slice(&src.t[range.clone()]);
-    dst.p.extend_from_slice(&src.p[range]);
-}
-
 /// Move the window's part of the compositor's output so far into `r`; forget the rest.
 fn keep_window(out: &mut Composited, (w0, w1): (Micros, Micros), r: &mut Kept) {
     let k = out.events.window_range(w0, w1);
     r.labels.extend_from_slice(&out.labels[k.clone()]);
-    append(&mut r.events, &out.events, k);
+    r.events.extend_from_range(&out.events, k);
     out.clear_events();
 }
 

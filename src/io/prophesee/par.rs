@@ -467,11 +467,7 @@ impl<D: ResyncDecoder> EventSource for ParallelReader<D> {
                 }
                 let end = self.cursor + left.min(max);
                 out.clear();
-                let r = self.cursor..end;
-                out.x.extend_from_slice(&front.x[r.clone()]);
-                out.y.extend_from_slice(&front.y[r.clone()]);
-                out.t.extend_from_slice(&front.t[r.clone()]);
-                out.p.extend_from_slice(&front.p[r]);
+                out.extend_from_range(front, self.cursor..end);
                 self.cursor = end;
                 if end == front.len() {
                     let done = self.ready.pop_front().expect("front exists");

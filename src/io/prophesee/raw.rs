@@ -161,11 +161,7 @@ impl<D: WordDecoder> EventSource for BlockReader<D> {
                 }
                 let end = self.cursor + left.min(max);
                 out.clear();
-                let r = self.cursor..end;
-                out.x.extend_from_slice(&self.pending.x[r.clone()]);
-                out.y.extend_from_slice(&self.pending.y[r.clone()]);
-                out.t.extend_from_slice(&self.pending.t[r.clone()]);
-                out.p.extend_from_slice(&self.pending.p[r]);
+                out.extend_from_range(&self.pending, self.cursor..end);
                 self.cursor = end;
                 return Ok(true);
             }
