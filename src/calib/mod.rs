@@ -9,7 +9,7 @@ mod yaml;
 
 pub use warp::{
     event_view_homography, events_to_frame_view, frame_view_homography, map_point, warp_bilinear,
-    warp_to_event_view, warp_to_frame_view,
+    warp_to_event_view, warp_to_frame_view, WarpSource,
 };
 
 use nalgebra::{Matrix3, Matrix4};

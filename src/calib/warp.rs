@@ -3,7 +3,7 @@
 
 use super::{CalibError, CamToCam};
 use crate::events::Events;
-use crate::io::images::Rgb;
+use crate::io::images::{Rgb, RgbSamples};
 use nalgebra::{Matrix3, Vector3};
 
 /// `P = K_r1 (R_rect1 R_10 R_rect0^T) K_r0^-1`: maps a camRect0 pixel (event view) to the
@@ -44,13 +44,48 @@ pub fn map_point(h: &Matrix3<f64>, x: f64, y: f64) -> Option<(f64, f64)> {
     (p.z > 0.0).then(|| (p.x / p.z, p.y / p.z))
 }
 
+/// An image a bilinear warp samples: its size and the RGB values in [0, 1] of a pixel.
+pub trait WarpSource {
+    /// `(width, height)`.
+    fn size(&self) -> (usize, usize);
+    /// RGB of pixel `i` (row-major).
+    fn rgb_at(&self, i: usize) -> [f64; 3];
+}
+
+impl WarpSource for Rgb {
+    fn size(&self) -> (usize, usize) {
+        self.dims()
+    }
+    #[inline(always)]
+    fn rgb_at(&self, i: usize) -> [f64; 3] {
+        [self.planes[0][i], self.planes[1][i], self.planes[2][i]]
+    }
+}
+
+/// A PNG's stored samples, normalised on the fly: the warp of a frame read with
+/// [`crate::io::images::read_rgb_samples`] equals the warp of its [`Rgb`] bit for bit.
+impl WarpSource for RgbSamples {
+    fn size(&self) -> (usize, usize) {
+        self.dims()
+    }
+    #[inline(always)]
+    fn rgb_at(&self, i: usize) -> [f64; 3] {
+        RgbSamples::rgb_at(self, i)
+    }
+}
+
 /// Backward bilinear warp: output pixel `(u, v)` samples `src` at `h (u, v, 1)`.
 /// Neighbours outside the source are clamped to its edge; a pixel whose sample point lies
 /// more than one pixel outside the source, or with `w <= 0`, is 0. Returns the image and the
 /// number of such pixels.
-pub fn warp_bilinear(src: &Rgb, h: &Matrix3<f64>, (w, ht): (usize, usize)) -> (Rgb, usize) {
+pub fn warp_bilinear<S: WarpSource + ?Sized>(
+    src: &S,
+    h: &Matrix3<f64>,
+    (w, ht): (usize, usize),
+) -> (Rgb, usize) {
     let mut out = Rgb::filled(w, ht, [0.0; 3]);
-    let (sw, sh) = (src.width as isize, src.height as isize);
+    let (src_w, src_h) = src.size();
+    let (sw, sh) = (src_w as isize, src_h as isize);
     let mut outside = 0;
     if sw == 0 || sh == 0 {
         return (out, w * ht);
@@ -77,8 +112,12 @@ pub fn warp_bilinear(src: &Rgb, h: &Matrix3<f64>, (w, ht): (usize, usize)) -> (R
             let cx = |x: isize| x.clamp(0, sw - 1) as usize;
             let cy = |y: isize| y.clamp(0, sh - 1) as usize;
             let (xa, xb, ya, yb) = (cx(x0), cx(x0 + 1), cy(y0), cy(y0 + 1));
-            let sw = src.width;
-            let idx = [ya * sw + xa, ya * sw + xb, yb * sw + xa, yb * sw + xb];
+            let q = [
+                src.rgb_at(ya * src_w + xa),
+                src.rgb_at(ya * src_w + xb),
+                src.rgb_at(yb * src_w + xa),
+                src.rgb_at(yb * src_w + xb),
+            ];
             let wt = [
                 (1.0 - fx) * (1.0 - fy),
                 fx * (1.0 - fy),
@@ -86,9 +125,8 @@ pub fn warp_bilinear(src: &Rgb, h: &Matrix3<f64>, (w, ht): (usize, usize)) -> (R
                 fx * fy,
             ];
             for c in 0..3 {
-                let p = &src.planes[c];
                 out.planes[c][o] =
-                    wt[0] * p[idx[0]] + wt[1] * p[idx[1]] + wt[2] * p[idx[2]] + wt[3] * p[idx[3]];
+                    wt[0] * q[0][c] + wt[1] * q[1][c] + wt[2] * q[2][c] + wt[3] * q[3][c];
             }
         }
     }
@@ -97,7 +135,11 @@ pub fn warp_bilinear(src: &Rgb, h: &Matrix3<f64>, (w, ht): (usize, usize)) -> (R
 
 /// Warp a rectified frame (camRect1, e.g. 1440 x 1080) into the event view (camRect0,
 /// `size`, e.g. 640 x 480), bilinear.
-pub fn warp_to_event_view(frame: &Rgb, h_event_view: &Matrix3<f64>, size: (usize, usize)) -> Rgb {
+pub fn warp_to_event_view<S: WarpSource + ?Sized>(
+    frame: &S,
+    h_event_view: &Matrix3<f64>,
+    size: (usize, usize),
+) -> Rgb {
     warp_bilinear(frame, h_event_view, size).0
 }
 

@@ -144,15 +144,80 @@ pub fn expect_dims(path: &Path, got: (usize, usize), want: (usize, usize)) -> Re
     Ok(())
 }
 
-/// Decoded PNG samples as f64 in [0, 1], interleaved, with the channel count.
-struct Decoded {
-    width: usize,
-    height: usize,
-    channels: usize,
-    samples: Vec<f64>,
+/// A decoded PNG's samples as stored (8 or 16 bits, interleaved), before normalisation:
+/// a quarter (8-bit) or half (16-bit) of the memory of f64 planes, for images that are only
+/// sampled (a 1440 x 1080 DSEC frame warped into the event view reads a third of its
+/// pixels). [`RgbSamples::rgb_at`] gives a pixel's normalised values, equal to those of
+/// [`RgbSamples::to_rgb`] bit for bit (the same `v / 255` or `v / 65535`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RgbSamples {
+    pub width: usize,
+    pub height: usize,
+    /// 1 (grey), 2 (grey + alpha), 3 (RGB) or 4 (RGBA); alpha is ignored.
+    pub channels: usize,
+    pub samples: Samples,
 }
 
-fn decode_png(path: &Path) -> Result<Decoded, IoError> {
+/// Interleaved samples of [`RgbSamples`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum Samples {
+    U8(Vec<u8>),
+    U16(Vec<u16>),
+}
+
+/// Normalised value of an 8-bit sample.
+#[inline]
+fn norm8(v: u8) -> f64 {
+    v as f64 / 255.0
+}
+
+/// Normalised value of a 16-bit sample.
+#[inline]
+fn norm16(v: u16) -> f64 {
+    v as f64 / 65535.0
+}
+
+impl RgbSamples {
+    pub fn pixels(&self) -> usize {
+        self.width * self.height
+    }
+
+    /// `(width, height)`.
+    pub fn dims(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+
+    /// The RGB values in [0, 1] of pixel `i` (row-major); grey is replicated.
+    #[inline]
+    pub fn rgb_at(&self, i: usize) -> [f64; 3] {
+        let c = self.channels;
+        let o = i * c;
+        let (r, g, b) = if c >= 3 { (o, o + 1, o + 2) } else { (o, o, o) };
+        match &self.samples {
+            Samples::U8(s) => [norm8(s[r]), norm8(s[g]), norm8(s[b])],
+            Samples::U16(s) => [norm16(s[r]), norm16(s[g]), norm16(s[b])],
+        }
+    }
+
+    /// As three f64 planes (what [`read_rgb`] returns).
+    pub fn to_rgb(&self) -> Rgb {
+        let n = self.pixels();
+        let mut planes = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
+        for i in 0..n {
+            let v = self.rgb_at(i);
+            planes[0][i] = v[0];
+            planes[1][i] = v[1];
+            planes[2][i] = v[2];
+        }
+        Rgb {
+            width: self.width,
+            height: self.height,
+            planes,
+        }
+    }
+}
+
+fn decode_png(path: &Path) -> Result<RgbSamples, IoError> {
     let file = File::open(path).map_err(|e| IoError::os(path, e))?;
     let dec = PngDecoder::new(BufReader::new(file))
         .map_err(|e| IoError::format(path, format!("not a readable PNG: {e}")))?;
@@ -177,17 +242,19 @@ fn decode_png(path: &Path) -> Result<Decoded, IoError> {
     };
     let total =
         usize::try_from(dec.total_bytes()).map_err(|_| IoError::format(path, "image too large"))?;
-    let mut buf = vec![0u8; total];
-    dec.read_image(&mut buf)
-        .map_err(|e| IoError::format(path, format!("corrupt or truncated PNG: {e}")))?;
+    let corrupt = |e| IoError::format(path, format!("corrupt or truncated PNG: {e}"));
     let samples = if sixteen {
-        buf.chunks_exact(2)
-            .map(|c| u16::from_ne_bytes([c[0], c[1]]) as f64 / 65535.0)
-            .collect()
+        // Decoded straight into the u16 buffer (native-endian samples, as `image` writes).
+        let mut buf = vec![0u16; total / 2];
+        dec.read_image(bytemuck::cast_slice_mut(&mut buf))
+            .map_err(corrupt)?;
+        Samples::U16(buf)
     } else {
-        buf.iter().map(|&v| v as f64 / 255.0).collect()
+        let mut buf = vec![0u8; total];
+        dec.read_image(&mut buf).map_err(corrupt)?;
+        Samples::U8(buf)
     };
-    Ok(Decoded {
+    Ok(RgbSamples {
         width: w as usize,
         height: h as usize,
         channels,
@@ -198,25 +265,13 @@ fn decode_png(path: &Path) -> Result<Decoded, IoError> {
 /// Read a PNG (8/16-bit; grey, grey+alpha, RGB or RGBA) as RGB in [0, 1]. Grey is
 /// replicated into the three channels; alpha is ignored.
 pub fn read_rgb(path: &Path) -> Result<Rgb, IoError> {
-    let d = decode_png(path)?;
-    let n = d.width * d.height;
-    let mut planes = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
-    for (i, px) in d.samples.chunks_exact(d.channels).enumerate() {
-        if d.channels >= 3 {
-            planes[0][i] = px[0];
-            planes[1][i] = px[1];
-            planes[2][i] = px[2];
-        } else {
-            planes[0][i] = px[0];
-            planes[1][i] = px[0];
-            planes[2][i] = px[0];
-        }
-    }
-    Ok(Rgb {
-        width: d.width,
-        height: d.height,
-        planes,
-    })
+    Ok(decode_png(path)?.to_rgb())
+}
+
+/// Read a PNG as [`read_rgb`] does, keeping its samples as stored (for images that are
+/// warped or sampled rather than used whole).
+pub fn read_rgb_samples(path: &Path) -> Result<RgbSamples, IoError> {
+    decode_png(path)
 }
 
 /// Read a PNG as RGB and check its size.
@@ -236,7 +291,11 @@ pub fn read_grey(path: &Path) -> Result<Grey, IoError> {
             "expected a single-channel (grey) PNG but it is RGB (write it as 8- or 16-bit grey)",
         ));
     }
-    let data = d.samples.chunks_exact(d.channels).map(|c| c[0]).collect();
+    let c = d.channels;
+    let data = match &d.samples {
+        Samples::U8(s) => s.iter().step_by(c).map(|&v| norm8(v)).collect(),
+        Samples::U16(s) => s.iter().step_by(c).map(|&v| norm16(v)).collect(),
+    };
     Ok(Grey {
         width: d.width,
         height: d.height,

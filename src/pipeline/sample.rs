@@ -94,7 +94,9 @@ impl SampleJob<'_> {
                 self.sample.frame_index
             ))
         })?;
-        let img = images::read_rgb(path)?;
+        // The frame's samples as stored (a 1440 x 1080 DSEC frame: 4.7 MB as u8, 37 MB as
+        // f64 planes); the warp normalises the pixels it reads, bit for bit as read_rgb.
+        let img = images::read_rgb_samples(path)?;
         let h = crate::calib::event_view_homography(&bg.calib)?;
         Ok(crate::calib::warp_to_event_view(
             &img,

@@ -162,3 +162,64 @@ fn warp_of_a_linear_ramp_is_exact() {
         }
     }
 }
+
+#[test]
+fn warp_of_stored_samples_equals_warp_of_f64_planes_bit_for_bit() {
+    // The pipeline warps a frame from its PNG samples as stored (read_rgb_samples); the
+    // result must be read_rgb + warp_bilinear exactly, for 8- and 16-bit, RGB and grey.
+    use snowkey::io::images::{self, Grey};
+    let dir = tempfile::tempdir().unwrap();
+    let (w, h) = (61, 47);
+    let mut img = Rgb::filled(w, h, [0.0; 3]);
+    for i in 0..w * h {
+        let v = ((i * 2654435761usize) % 1000) as f64 / 999.0;
+        img.planes[0][i] = v;
+        img.planes[1][i] = 1.0 - v;
+        img.planes[2][i] = (v * 7.0).fract();
+    }
+    let grey = Grey {
+        width: w,
+        height: h,
+        data: img.planes[2].clone(),
+    };
+    let files = [
+        (
+            "rgb8.png",
+            images::write_rgb8(&dir.path().join("rgb8.png"), &img),
+        ),
+        (
+            "rgb16.png",
+            images::write_rgb16(&dir.path().join("rgb16.png"), &img),
+        ),
+        (
+            "grey8.png",
+            images::write_grey8(&dir.path().join("grey8.png"), &grey),
+        ),
+        (
+            "grey16.png",
+            images::write_grey16(&dir.path().join("grey16.png"), &grey),
+        ),
+    ];
+    let hm = Matrix3::new(0.93, 0.04, -2.2, -0.03, 1.07, 1.6, 1e-4, -2e-4, 1.0);
+    for (name, written) in files {
+        written.unwrap();
+        let path = dir.path().join(name);
+        let planes = images::read_rgb(&path).unwrap();
+        let stored = images::read_rgb_samples(&path).unwrap();
+        assert_eq!(stored.to_rgb(), planes, "{name}");
+        let (a, oa) = calib::warp_bilinear(&planes, &hm, (70, 40));
+        let (b, ob) = calib::warp_bilinear(&stored, &hm, (70, 40));
+        assert!(oa > 0 && oa < 70 * 40, "{name}: {oa} outside");
+        assert_eq!(oa, ob, "{name}");
+        for c in 0..3 {
+            let same = a.planes[c]
+                .iter()
+                .zip(&b.planes[c])
+                .all(|(x, y)| x.to_bits() == y.to_bits());
+            assert!(same, "{name}: channel {c} differs");
+        }
+        // Distinct channels for RGB, replicated grey.
+        let rgb = name.starts_with("rgb");
+        assert_eq!(a.planes[0] != a.planes[1], rgb, "{name}");
+    }
+}
