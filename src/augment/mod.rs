@@ -238,21 +238,42 @@ pub fn apply_layer(
     };
     let h = placement(src, target, &l.jitter);
     let mut out = Events::with_capacity(ev.len());
+    // A similarity placement (every placement `placement` builds) has the last row
+    // (0, 0, 1) exactly, so `w` is exactly 1 and dividing by it changes nothing: the
+    // affine loop skips the two divisions per event and gives the same pixels.
+    if placement::is_affine(&h) {
+        for_each_placed(ev, src, aug.flip, |i, x, y| {
+            if let Some((u, v)) = placement::place_affine(&h, x, y, target) {
+                let t = time_map(ev.t[i], l.offset_us, aug.speed, t_seq);
+                out.push(u, v, t, ev.p[i]);
+            }
+        });
+    } else {
+        for_each_placed(ev, src, aug.flip, |i, x, y| {
+            if let Some((u, v)) = place(&h, x, y, target) {
+                let t = time_map(ev.t[i], l.offset_us, aug.speed, t_seq);
+                out.push(u, v, t, ev.p[i]);
+            }
+        });
+    }
+    out
+}
+
+/// Call `f(i, x, y)` for every event of `ev` inside the source sensor, with its source
+/// position after the optional flip.
+#[inline(always)]
+fn for_each_placed(ev: &Events, src: SensorSize, flip: bool, mut f: impl FnMut(usize, f64, f64)) {
     for i in 0..ev.len() {
         if ev.x[i] >= src.width || ev.y[i] >= src.height {
             continue;
         }
-        let x = if aug.flip {
+        let x = if flip {
             flip_x(ev.x[i], src.width)
         } else {
             ev.x[i]
         };
-        if let Some((u, v)) = place(&h, x as f64, ev.y[i] as f64, target) {
-            let t = time_map(ev.t[i], l.offset_us, aug.speed, t_seq);
-            out.push(u, v, t, ev.p[i]);
-        }
+        f(i, x as f64, ev.y[i] as f64);
     }
-    out
 }
 
 /// All layers of `aug` applied to one source stream and merged in time order, ties by

@@ -87,8 +87,69 @@ pub fn place(h: &Matrix3<f64>, x: f64, y: f64, target: SensorSize) -> Option<(u1
     }
 }
 
+/// Whether `h`'s last row is exactly `(0, 0, 1)`: then `w = 1` for every point.
+pub fn is_affine(h: &Matrix3<f64>) -> bool {
+    h[(2, 0)] == 0.0 && h[(2, 1)] == 0.0 && h[(2, 2)] == 1.0
+}
+
+/// [`place`] for an `h` with [`is_affine`]: the same product, without dividing by `w`
+/// (exactly 1: `0 x + 0 y + 1` for finite `x`, `y`), so the same pixel.
+#[inline]
+pub fn place_affine(h: &Matrix3<f64>, x: f64, y: f64, target: SensorSize) -> Option<(u16, u16)> {
+    let q = h * Vector3::new(x, y, 1.0);
+    let u = q.x + 0.5;
+    let v = q.y + 0.5;
+    if !(u >= 0.0 && v >= 0.0) {
+        return None;
+    }
+    let (u, v) = (u as u64, v as u64);
+    if u < target.width as u64 && v < target.height as u64 {
+        Some((u as u16, v as u16))
+    } else {
+        None
+    }
+}
+
 /// Map a point through `h` without rounding (`None` when `w <= 0`).
 pub fn project(h: &Matrix3<f64>, x: f64, y: f64) -> Option<(f64, f64)> {
     let q = h * Vector3::new(x, y, 1.0);
     (q.z > 0.0).then(|| (q.x / q.z, q.y / q.z))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn affine_placement_gives_the_pixels_of_the_projective_one() {
+        let (src, target) = (SensorSize::new(1280, 720), SensorSize::new(640, 480));
+        let mut s = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut inside = 0;
+        for _ in 0..50 {
+            let j = Similarity {
+                rotation_rad: (next() - 0.5) * 0.6,
+                scale: 0.7 + 0.7 * next(),
+                tx: (next() - 0.5) * 80.0,
+                ty: (next() - 0.5) * 80.0,
+            };
+            let h = placement(src, target, &j);
+            assert!(is_affine(&h), "{h}");
+            for _ in 0..2000 {
+                let (x, y) = ((next() * 1280.0).floor(), (next() * 720.0).floor());
+                let a = place_affine(&h, x, y, target);
+                assert_eq!(a, place(&h, x, y, target), "{x} {y} {h}");
+                inside += a.is_some() as usize;
+            }
+        }
+        assert!(inside > 10_000 && inside < 100_000, "{inside}");
+        let mut p = placement(src, target, &Similarity::default());
+        p[(2, 0)] = 1e-4;
+        assert!(!is_affine(&p));
+    }
 }

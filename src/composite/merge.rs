@@ -224,6 +224,27 @@ impl PixelState {
         c.snow_refractory += refractory;
     }
 
+    /// Apply the occluded intervals of the held snow events from `cur.apply` while their
+    /// time is `<= reach`, before any background event is decided (an output window's
+    /// skipped start, see `Compositor::set_output_window`): their ends must be final
+    /// (`reach < t_last - m`), and the first background event decided, at `t >= reach`,
+    /// would have applied them all itself (those starting by `t + w`), so its state is the
+    /// same. `origin` is the time origin of the relative ends if none is set yet.
+    pub fn apply_before(&mut self, tr: &SnowTrack, cur: &mut Cursor, reach: i64, origin: i64) {
+        let origin = *self.origin.get_or_insert(origin);
+        let base = tr.base();
+        let (sx, sy, st, se) = (&tr.x[..], &tr.y[..], &tr.t[..], &tr.end[..]);
+        let mut apply = (cur.apply - base) as usize;
+        while apply < st.len() && st[apply] <= reach {
+            let px = sy[apply] as usize * self.width + sx[apply] as usize;
+            let slot = &mut self.occ_end[px];
+            *slot = (*slot).max(rel(se[apply], origin));
+            self.active[px >> 6] |= 1 << (px & 63);
+            apply += 1;
+        }
+        cur.apply = base + apply as u64;
+    }
+
     /// Merge the decided background events `bg[range]` (global index `index0 + i`) with
     /// the snow events before each of them, block by block.
     #[allow(clippy::too_many_arguments)]

@@ -40,6 +40,9 @@ pub struct Compositor {
     counts: Counts,
     /// The coverage of one exposure, when asked for.
     coverage: Option<Coverage>,
+    /// `[w0, w1)`: only the events of this span are output (see
+    /// [`set_output_window`](Self::set_output_window)).
+    window: Option<(i64, i64)>,
 }
 
 impl Compositor {
@@ -109,6 +112,7 @@ impl Compositor {
             snow_done: false,
             counts: Counts::default(),
             coverage: None,
+            window: None,
         })
     }
 
@@ -128,6 +132,7 @@ impl Compositor {
         self.snow_done = false;
         self.counts = Counts::default();
         self.coverage = None;
+        self.window = None;
     }
 
     /// Counts so far.
@@ -201,9 +206,35 @@ impl Compositor {
         Some(acc.finish())
     }
 
+    /// Output only the events with `w0 <= t < w1` (call before the first push): the
+    /// events kept are exactly those of the whole output in that span, but the others are
+    /// not decided where nothing depends on them. Background events outside the span are
+    /// checked and skipped (their indices still count, so haze thinning draws the same
+    /// uniforms); snow events before `w0` are skipped when there is no refractory filter
+    /// (with one, they still run through it: its state carries into the span), snow events
+    /// from `w1` on are never decided. Snow of the whole range must still be pushed: it
+    /// gives the occluded intervals and the coverage. [`counts`](Self::counts) then count
+    /// the decided events only.
+    pub fn set_output_window(&mut self, w0: Micros, w1: Micros) {
+        debug_assert!(self.bg_base == 0 && self.bg_buf.is_empty() && self.cur.emit == 0);
+        self.window = Some((w0.0, w1.0));
+    }
+
     /// Append the next batch of background events.
     pub fn push_background(&mut self, ev: &Events) -> Result<(), CompositeError> {
         self.check_background(ev)?;
+        if let Some((w0, w1)) = self.window {
+            let r = ev.window_range(Micros(w0), Micros(w1));
+            // Events before `w0` come before any buffered one (batches are sorted and
+            // nothing before `w0` is buffered), so the buffer is empty when they exist.
+            debug_assert!(r.start == 0 || self.bg_buf.is_empty());
+            self.bg_base += r.start as u64;
+            self.bg_buf.extend_from_range(ev, r);
+            if let Some(&t) = ev.t.last() {
+                self.bg_last_t = Some(t);
+            }
+            return Ok(());
+        }
         self.bg_buf.extend_from(ev);
         if let Some(&t) = ev.t.last() {
             self.bg_last_t = Some(t);
@@ -290,6 +321,7 @@ impl Compositor {
 
     /// Append to `out` every event whose fate is decided by what has been pushed so far.
     pub fn process(&mut self, out: &mut Composited) {
+        self.skip_snow_before_window();
         let bg = std::mem::take(&mut self.bg_buf);
         let end = if self.snow_done {
             bg.len()
@@ -317,10 +349,16 @@ impl Compositor {
         self.bg_base += end as u64;
         let consumed = self.cur.apply.min(self.cur.emit);
         let n = self.track.evictable(consumed);
-        if let Some(acc) = &mut self.coverage {
-            acc.feed(&self.track, 0..n);
+        // Drop a prefix only once it is at least as long as what stays (or at the end):
+        // the rest of the held events moves to the front, so evicting each call's few
+        // moved the whole look-ahead every call (a third of a sample's merge time); this
+        // way each event moves about once, and at most twice the look-ahead is held.
+        if n > 0 && (2 * n >= self.track.len() || (self.snow_done && self.bg_done)) {
+            if let Some(acc) = &mut self.coverage {
+                acc.feed(&self.track, 0..n);
+            }
+            self.track.evict_before(consumed);
         }
-        self.track.evict_before(consumed);
         out.counts = self.counts;
     }
 
@@ -340,8 +378,40 @@ impl Compositor {
             None if self.bg_done => i64::MAX,
             None => self.bg_last_t.unwrap_or(i64::MIN),
         };
+        let limit = match self.window {
+            Some((_, w1)) => limit.min(w1),
+            None => limit,
+        };
         self.px
             .emit_snow_before(&self.track, &mut self.cur, limit, out, &mut self.counts);
+    }
+}
+
+impl Compositor {
+    /// With an output window, before its first background event: apply the occluded
+    /// intervals of the held snow up to `w0` whose ends are final (so that the held
+    /// snow before the window can be evicted while the background before it is skipped)
+    /// and, without a refractory filter, move the emit cursor past the snow before `w0`:
+    /// nothing depends on those events' rules.
+    fn skip_snow_before_window(&mut self) {
+        let Some((w0, _)) = self.window else { return };
+        // Ends are final for the events before `t_last - m` (an OFF looks back `m`). Once
+        // a background event of the window has been decided, everything up to `w0` is
+        // applied and this does nothing.
+        let final_before = match self.snow_last_t {
+            _ if self.snow_done => i64::MAX,
+            None => i64::MIN,
+            Some(t) => t.saturating_sub(self.look_ahead - self.px.w),
+        };
+        let reach = w0.min(final_before.saturating_sub(1));
+        self.px.apply_before(&self.track, &mut self.cur, reach, w0);
+        if self.px.refractory > 0 {
+            return;
+        }
+        let base = self.track.base();
+        let start = (self.cur.emit - base) as usize;
+        let skip = self.track.t[start..].partition_point(|&t| t < w0);
+        self.cur.emit += skip as u64;
     }
 }
 

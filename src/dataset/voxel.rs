@@ -33,8 +33,10 @@ pub fn evsnow_voxel(ev: &Events, size: SensorSize) -> Vec<f32> {
             continue;
         }
         let pol = if ev.p[i] > 0 { 1.0f32 } else { -1.0 };
+        // `tn >= 0` (times are sorted from `t0`), so truncation is the floor: no libm
+        // call per event.
         let tn = (ev.t[i] - t0) as f64 * scale;
-        let b = tn.floor() as usize;
+        let b = tn as usize;
         let base = (y * w + x) * BINS;
         if b < BINS {
             grid[base + b] += pol;

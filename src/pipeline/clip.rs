@@ -18,12 +18,14 @@ use std::path::{Path, PathBuf};
 /// Events per batch of the streaming decoders (the decode buffer, ~1 MB of events).
 const BATCH: usize = 1 << 16;
 
-/// Blosc-zstd level of simulated clips written to scratch: the fastest level (a scratch
-/// file is read back a few times and deleted, and the simulator's events compress well).
-const SCRATCH_COMPRESSION: crate::io::Compression = crate::io::Compression::Zstd(1);
+/// Compression of simulated clips written to scratch or the cache: Blosc-lz4. Every
+/// sample reads its clip range back (~2e6 events at the demo's snowfall), and lz4 decodes
+/// a third faster than zstd:1 for 1.4x the bytes (a 300 ms 640 x 480 clip: 10.6e6 events,
+/// `snowkey inspect` 0.21 s CPU against 0.32 s; 55 MB against 40 MB).
+const SCRATCH_COMPRESSION: crate::io::Compression = crate::io::Compression::Lz4(5);
 
 /// Part of a cached simulated clip's key: how the file is written (bump on change).
-pub const FORMAT: &[u8] = b"dsec-events-h5 zstd-1";
+pub const FORMAT: &[u8] = b"dsec-events-h5 lz4-5";
 
 /// A snow clip, in its own sensor frame and source time.
 #[derive(Debug)]

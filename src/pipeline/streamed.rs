@@ -74,6 +74,8 @@ pub fn composite_pieces(
         return Err(crate::render::RenderError::Exposure { t0: e0.0, t1: e1.0 }.into());
     }
     let mut c = Compositor::new(frame, params, held(look_ahead))?;
+    // Only the window is kept: the events outside it are not decided.
+    c.set_output_window(w0, w1);
     // The matte from the compositor's own presence pairing (one pass for both).
     c.measure_coverage(e0, e1);
     let mut out = Composited::default();

@@ -34,9 +34,11 @@ impl RectifyMap {
             return None;
         }
         let [u, v] = self.map[self.size.index(x, y)];
-        let (u, v) = ((u + 0.5).floor(), (v + 0.5).floor());
+        let (u, v) = (u + 0.5, v + 0.5);
         let (w, h) = (self.size.width as f32, self.size.height as f32);
-        // NaN fails both comparisons and is dropped too.
+        // `0 <= floor(a) < W` iff `0 <= a < W` (W an integer), and for `a >= 0` the
+        // truncation of `as` is the floor: the same pixel as `floor(v + 0.5)` without a
+        // libm call per event. NaN fails the comparisons and is dropped too.
         if (0.0..w).contains(&u) && (0.0..h).contains(&v) {
             Some((u as u16, v as u16))
         } else {
@@ -132,4 +134,41 @@ pub fn write_rectify_map(path: impl AsRef<Path>, m: &RectifyMap) -> Result<(), I
             .map_err(|e| h5err(path, "/", format!("closing failed: {e}")))?;
     }
     out.persist()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn apply_rounds_like_floor_of_v_plus_half_at_every_edge() {
+        let size = SensorSize::new(8, 4);
+        let vals = [
+            -0.5f32,
+            -0.500_001,
+            -0.499_999,
+            0.0,
+            0.499_999,
+            0.5,
+            3.5,
+            3.499_999,
+            7.499_999,
+            7.5,
+            -1e9,
+            1e9,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+        ];
+        for &u in &vals {
+            for &v in &vals {
+                let mut m = RectifyMap::identity(size);
+                m.map[size.index(2, 1)] = [u, v];
+                let (fu, fv) = ((u + 0.5).floor(), (v + 0.5).floor());
+                let want = ((0.0..8.0).contains(&fu) && (0.0..4.0).contains(&fv))
+                    .then_some((fu as u16, fv as u16));
+                assert_eq!(m.apply(2, 1), want, "{u} {v}");
+            }
+        }
+    }
 }
