@@ -192,8 +192,33 @@ mod tests {
         let lum: Vec<f64> = (0..size.pixels())
             .map(|i| 0.05 + 0.9 * (i % 17) as f64 / 17.0)
             .collect();
-        let frame = Frame::uniform_brightness(size, lum, 0.8);
-        let params = CompositeParams::default();
+        let mut frame = Frame::uniform_brightness(size, lum, 0.8);
+        frame.keep_probability = Some((0..size.pixels()).map(|i| (i % 5) as f64 / 4.0).collect());
+        // The output window skips work outside it; the rules with state (refractory filter)
+        // or per-event draws (haze thinning) must give the same window either way.
+        let variants = [
+            CompositeParams::default(),
+            CompositeParams {
+                refractory_us: 40,
+                ..CompositeParams::default()
+            },
+            CompositeParams {
+                thinning: Some(crate::composite::ThinningKey::new(7, "s", "000001")),
+                ..CompositeParams::default()
+            },
+        ];
+        for params in &variants {
+            check_pieces(&clip, &sq, size, &frame, params);
+        }
+    }
+
+    fn check_pieces(
+        clip: &ClipEvents,
+        sq: &crate::pipeline::plan::SequencePlan,
+        size: SensorSize,
+        frame: &Frame,
+        params: &CompositeParams,
+    ) {
         let (a, b) = (Micros(1_010_000), Micros(1_040_000));
         let spans = Spans {
             range: (a, b),
@@ -203,17 +228,17 @@ mod tests {
         let (t0, t1) = spans.exposure;
         let bg_all = background();
         // The whole range in one batch, as before issue 20.
-        let placed = place(7, &sq, &clip, size, (a, b)).unwrap();
+        let placed = place(7, sq, clip, size, (a, b)).unwrap();
         let bg = bg_all.window(a, Micros(b.0 + 1));
-        let whole = composite::composite(&bg, &placed.events, &frame, &params).unwrap();
+        let whole = composite::composite(&bg, &placed.events, frame, params).unwrap();
         let k = whole.events.window_range(spans.window.0, spans.window.1);
         assert!(k.len() > 1000, "{}", k.len());
         assert!(whole.labels[k.clone()].contains(&LABEL_BACKGROUND));
         for piece in [1, 700, 4_000, 1_000_000] {
-            let mut stream = SnowStream::open(7, &sq, &clip, size, (a, b)).unwrap();
+            let mut stream = SnowStream::open(7, sq, clip, size, (a, b)).unwrap();
             let mut read_bg = |t0, t1| Ok((bg_all.window(t0, t1), 3));
             let r =
-                composite_pieces(&mut read_bg, &mut stream, &frame, &params, spans, piece).unwrap();
+                composite_pieces(&mut read_bg, &mut stream, frame, params, spans, piece).unwrap();
             assert_eq!(r.events, whole.events.slice(k.clone()), "piece {piece}");
             assert_eq!(r.labels, whole.labels[k.clone()], "piece {piece}");
             let matte =
