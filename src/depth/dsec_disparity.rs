@@ -41,46 +41,56 @@ fn valid(z: f32) -> bool {
 /// Fill invalid pixels (non-finite or `<= 0`) of `z` in place by iterative dilation;
 /// returns the number of pixels filled. Deterministic: every pass reads the previous one.
 pub fn densify(z: &mut [f32], (w, h): (usize, usize), fill: FillParams) -> usize {
+    // Only the invalid 8-neighbours of the pixels a pass filled can be filled by the next
+    // one (the others still see no valid neighbour), so each pass after the first visits
+    // those candidates only, not the whole map: the same values as a full scan (each pass
+    // reads the previous one; the order of the visits does not matter).
     let mut filled = 0;
     let mut prev = z.to_vec();
-    for _ in 0..fill.max_passes {
-        let mut changed = 0;
-        for y in 0..h {
-            for x in 0..w {
-                let i = y * w + x;
-                if valid(prev[i]) {
-                    continue;
+    let mut candidates: Vec<usize> = (0..w * h).filter(|&i| !valid(z[i])).collect();
+    let mut queued = vec![0usize; w * h]; // the pass a pixel was last queued for
+    let mut changed = Vec::new();
+    let neighbours = |i: usize| {
+        let (x, y) = ((i % w) as i64, (i / w) as i64);
+        (-1i64..=1)
+            .flat_map(move |dy| (-1i64..=1).map(move |dx| (x + dx, y + dy)))
+            .filter(move |&(xx, yy)| {
+                (xx, yy) != (x, y) && xx >= 0 && yy >= 0 && xx < w as i64 && yy < h as i64
+            })
+            .map(move |(xx, yy)| yy as usize * w + xx as usize)
+    };
+    for pass in 1..=fill.max_passes {
+        changed.clear();
+        for &i in &candidates {
+            let (mut s, mut n) = (0.0f64, 0u32);
+            for j in neighbours(i) {
+                let v = prev[j];
+                if valid(v) {
+                    s += v as f64;
+                    n += 1;
                 }
-                let (mut s, mut n) = (0.0f64, 0u32);
-                for dy in -1i64..=1 {
-                    for dx in -1i64..=1 {
-                        let (xx, yy) = (x as i64 + dx, y as i64 + dy);
-                        if (dx, dy) == (0, 0)
-                            || xx < 0
-                            || yy < 0
-                            || xx >= w as i64
-                            || yy >= h as i64
-                        {
-                            continue;
-                        }
-                        let v = prev[yy as usize * w + xx as usize];
-                        if valid(v) {
-                            s += v as f64;
-                            n += 1;
-                        }
-                    }
-                }
-                if n > 0 {
-                    z[i] = (s / n as f64) as f32;
-                    changed += 1;
+            }
+            if n > 0 {
+                z[i] = (s / n as f64) as f32;
+                changed.push(i);
+            }
+        }
+        if changed.is_empty() {
+            break;
+        }
+        filled += changed.len();
+        for &i in &changed {
+            prev[i] = z[i];
+        }
+        candidates.clear();
+        for &i in &changed {
+            for j in neighbours(i) {
+                if !valid(prev[j]) && queued[j] != pass {
+                    queued[j] = pass;
+                    candidates.push(j);
                 }
             }
         }
-        if changed == 0 {
-            break;
-        }
-        filled += changed;
-        prev.copy_from_slice(z);
     }
     filled
 }
@@ -211,5 +221,91 @@ mod tests {
         assert_eq!(z[6], 0.0); // 4 px from any valid pixel: beyond 2 passes
         densify(&mut z, (w, h), FillParams::default());
         assert!(z.iter().all(|&v| v > 0.0));
+    }
+
+    /// The whole-map scan `densify` replaced: every pass visits every invalid pixel.
+    fn densify_full_scan(z: &mut [f32], (w, h): (usize, usize), fill: FillParams) -> usize {
+        let mut filled = 0;
+        let mut prev = z.to_vec();
+        for _ in 0..fill.max_passes {
+            let mut changed = 0;
+            for y in 0..h {
+                for x in 0..w {
+                    let i = y * w + x;
+                    if valid(prev[i]) {
+                        continue;
+                    }
+                    let (mut s, mut n) = (0.0f64, 0u32);
+                    for dy in -1i64..=1 {
+                        for dx in -1i64..=1 {
+                            let (xx, yy) = (x as i64 + dx, y as i64 + dy);
+                            if (dx, dy) == (0, 0)
+                                || xx < 0
+                                || yy < 0
+                                || xx >= w as i64
+                                || yy >= h as i64
+                            {
+                                continue;
+                            }
+                            let v = prev[yy as usize * w + xx as usize];
+                            if valid(v) {
+                                s += v as f64;
+                                n += 1;
+                            }
+                        }
+                    }
+                    if n > 0 {
+                        z[i] = (s / n as f64) as f32;
+                        changed += 1;
+                    }
+                }
+            }
+            if changed == 0 {
+                break;
+            }
+            filled += changed;
+            prev.copy_from_slice(z);
+        }
+        filled
+    }
+
+    #[test]
+    fn candidate_passes_equal_the_full_scan_bit_for_bit() {
+        let mut x = 99u64;
+        let mut next = || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 33) as u32
+        };
+        for (w, h, keep_per_mille, passes) in [
+            (40, 30, 20, 32),
+            (17, 9, 100, 3),
+            (64, 48, 5, 32),
+            (1, 1, 0, 4),
+            (5, 1, 300, 1),
+        ] {
+            let mut z: Vec<f32> = (0..w * h)
+                .map(|_| match next() % 1000 {
+                    k if k < keep_per_mille => 1.0 + (next() % 5000) as f32 / 7.0,
+                    k if k % 3 == 0 => f32::INFINITY,
+                    k if k % 3 == 1 => -1.0,
+                    _ => 0.0,
+                })
+                .collect();
+            // A band with no data at all (the sky), wider than the passes can close.
+            for v in z.iter_mut().take(w * h / 4) {
+                *v = 0.0;
+            }
+            let mut full = z.clone();
+            let fill = FillParams { max_passes: passes };
+            let (a, b) = (
+                densify(&mut z, (w, h), fill),
+                densify_full_scan(&mut full, (w, h), fill),
+            );
+            assert_eq!(a, b, "{w}x{h}: pixels filled");
+            let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&z), bits(&full), "{w}x{h}");
+        }
     }
 }

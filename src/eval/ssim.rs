@@ -102,28 +102,57 @@ fn reflect(i: isize, n: usize) -> usize {
 }
 
 /// Correlate a row-major `dims` array with `w` along `axis`, boundary `reflect`.
+///
+/// The array is seen as `outer x n x inner` (`n = dims[axis]`, `inner` the contiguous
+/// product of the later axes). Every output value is the weighted sum `-0.0 + w[0] a[0] +
+/// w[1] a[1] + ...` over its reflected line, in weight order, as a per-element correlation
+/// computes it (bit-identical to it); along the rows and columns the sums run over whole
+/// contiguous `inner`-long lines at a time (vectorised) instead of gathering a strided line
+/// per element, and only the `r` lines at each end need the reflection.
 pub fn blur_axis(src: &[f64], dims: [usize; 3], axis: usize, w: &[f64]) -> Vec<f64> {
-    let strides = [dims[1] * dims[2], dims[2], 1];
     let n = dims[axis];
-    let stride = strides[axis];
-    let r = (w.len() / 2) as isize;
-    let mut out = vec![0.0; src.len()];
-    let mut line = vec![0.0; n + 2 * r as usize];
-    let map: Vec<usize> = (-r..n as isize + r).map(|i| reflect(i, n)).collect();
-    let others: Vec<usize> = (0..3).filter(|&a| a != axis).collect();
-    for i in 0..dims[others[0]] {
-        for j in 0..dims[others[1]] {
-            let base = i * strides[others[0]] + j * strides[others[1]];
-            for (k, &m) in map.iter().enumerate() {
-                line[k] = src[base + m * stride];
+    let inner: usize = dims[axis + 1..].iter().product();
+    let r = w.len() / 2;
+    let mut out = vec![-0.0; src.len()];
+    if n == 0 || inner == 0 {
+        return out;
+    }
+    let map: Vec<usize> = (-(r as isize)..(n + r) as isize)
+        .map(|i| reflect(i, n))
+        .collect();
+    if inner == 1 {
+        for (s, d) in src.chunks_exact(n).zip(out.chunks_exact_mut(n)) {
+            for (k, o) in d.iter_mut().enumerate() {
+                let mut acc = -0.0;
+                for (wt, &m) in w.iter().zip(&map[k..k + w.len()]) {
+                    acc += wt * s[m];
+                }
+                *o = acc;
             }
-            for k in 0..n {
-                let acc: f64 = w
-                    .iter()
-                    .zip(&line[k..k + w.len()])
-                    .map(|(a, b)| a * b)
-                    .sum();
-                out[base + k * stride] = acc;
+        }
+        return out;
+    }
+    let block = n * inner;
+    // Lines whose window stays inside the axis: no reflection.
+    let interior = r.min(n)..n.saturating_sub(r).max(r.min(n));
+    for (s, d) in src.chunks_exact(block).zip(out.chunks_exact_mut(block)) {
+        for k in (0..n).filter(|k| !interior.contains(k)) {
+            let dst = &mut d[k * inner..(k + 1) * inner];
+            for (t, &wt) in w.iter().enumerate() {
+                let m = map[k + t];
+                for (a, &b) in dst.iter_mut().zip(&s[m * inner..(m + 1) * inner]) {
+                    *a += wt * b;
+                }
+            }
+        }
+        if !interior.is_empty() {
+            let (start, len) = (interior.start * inner, interior.len() * inner);
+            let dst = &mut d[start..start + len];
+            for (t, &wt) in w.iter().enumerate() {
+                let from = (interior.start + t - r) * inner;
+                for (a, &b) in dst.iter_mut().zip(&s[from..from + len]) {
+                    *a += wt * b;
+                }
             }
         }
     }
@@ -150,6 +179,64 @@ mod tests {
         let want = [0.48013842, 0.3309343, 0.18892727];
         for (a, b) in out.iter().zip(want) {
             assert!((a - b).abs() < 1e-7, "{out:?}");
+        }
+    }
+
+    /// The per-element correlation `blur_axis` replaced: a strided line gathered per
+    /// element, summed in weight order.
+    fn blur_axis_per_element(src: &[f64], dims: [usize; 3], axis: usize, w: &[f64]) -> Vec<f64> {
+        let strides = [dims[1] * dims[2], dims[2], 1];
+        let (n, stride, r) = (dims[axis], strides[axis], (w.len() / 2) as isize);
+        let others: Vec<usize> = (0..3).filter(|&a| a != axis).collect();
+        let mut out = vec![0.0; src.len()];
+        for i in 0..dims[others[0]] {
+            for j in 0..dims[others[1]] {
+                let base = i * strides[others[0]] + j * strides[others[1]];
+                for k in 0..n {
+                    out[base + k * stride] = w
+                        .iter()
+                        .enumerate()
+                        .map(|(t, wt)| {
+                            wt * src[base + reflect(k as isize + t as isize - r, n) * stride]
+                        })
+                        .sum();
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn blur_axis_is_bit_identical_to_the_per_element_correlation() {
+        let mut x = 12345u64;
+        for dims in [
+            [7, 5, 3],
+            [1, 9, 3],
+            [20, 1, 3],
+            [3, 4, 1],
+            [2, 2, 2],
+            [13, 12, 3],
+            [30, 14, 3],
+        ] {
+            let src: Vec<f64> = (0..dims.iter().product::<usize>())
+                .map(|_| {
+                    x = x
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    (x >> 11) as f64 / (1u64 << 53) as f64 * 65025.0
+                })
+                .collect();
+            for truncate in [4.0, 3.5] {
+                let w = gaussian_weights(SIGMA, truncate);
+                for axis in 0..3 {
+                    let (a, b) = (
+                        blur_axis(&src, dims, axis, &w),
+                        blur_axis_per_element(&src, dims, axis, &w),
+                    );
+                    let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&a), bits(&b), "dims {dims:?} axis {axis}");
+                }
+            }
         }
     }
 
