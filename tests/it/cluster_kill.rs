@@ -71,7 +71,7 @@ fn assert_clean(root: &Path) {
 fn kill_9_while_writing_samples_and_stats_then_resume_gives_the_same_bytes() {
     let d = setup(RECIPE);
     let p = d.path();
-    ok(p, &["--out", "full/ds", "--jobs", "2"]);
+    let full = reference_run(); // `--jobs 2`, uninterrupted
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(15);
     let mut kills = 0;
     // Killed twice into one folder (samples, then stats), resumed once at the end; then a
@@ -89,7 +89,7 @@ fn kill_9_while_writing_samples_and_stats_then_resume_gives_the_same_bytes() {
     for out in ["a/ds", "b/ds"] {
         resume_to_end(p, out);
         assert_clean(&p.join(out));
-        assert_same(&p.join("full/ds"), &p.join(out));
+        assert_same(full, &p.join(out));
     }
 }
 

@@ -231,6 +231,15 @@ fn demo_test_split_occlusion_is_in_the_papers_band() {
     let reduced = format!("{}{}", &text[..start], &text[end..]);
     let reduced = test_only("clips", &test_only("scenes", &reduced));
     assert!(reduced.contains("scenes = { test = 1 }") && reduced.contains("clips = { test = 2 }"));
+    // The background scene 3 frames long instead of 6: its first frames, the ones the two
+    // 2-frame sequences are cut from, are the same; the snow, the augmentation and the
+    // exposures are the demo's (the same samples and median as with 6 frames: 15.0036 %,
+    // 2 of 4 inside the band; the scene is the slow half of this test).
+    let reduced = reduced.replace("\nframes = 6\n", "\nframes = 3\n");
+    assert!(
+        reduced.contains("\nframes = 3\n"),
+        "the demo's scene has `frames = 6`"
+    );
     let dir = tempfile::tempdir().unwrap();
     let recipe = dir.path().join("demo_test.toml");
     std::fs::write(&recipe, reduced).unwrap();

@@ -185,6 +185,31 @@ pub fn samples_in(root: &Path) -> usize {
     tree(root).keys().filter(|k| k.contains("/meta/")).count()
 }
 
+/// The uninterrupted run of [`RECIPE`] (`generate r.toml --out full/ds --jobs 2`, stats
+/// included) in a [`setup`] folder, generated once per test process under
+/// `CARGO_TARGET_TMPDIR` and only read: the reference the jobs, shard, crash and kill tests
+/// compare their runs to (any `--jobs` gives the same bytes, which those tests check).
+/// Returns the dataset folder (`.../full/ds`, the depth [`assert_same`] expects).
+pub fn reference_run() -> &'static Path {
+    use std::sync::OnceLock;
+    static MADE: OnceLock<PathBuf> = OnceLock::new();
+    MADE.get_or_init(|| {
+        let exe = std::env::current_exe().unwrap();
+        let bin = exe.file_stem().unwrap().to_string_lossy().into_owned();
+        let root = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("reference-{bin}"));
+        if root.exists() {
+            std::fs::remove_dir_all(&root).unwrap();
+        }
+        std::fs::create_dir_all(root.join("seqs")).unwrap();
+        for n in ["zurich_synth_00_a", "zurich_synth_00_b"] {
+            std::os::unix::fs::symlink(fixture_seq(), root.join("seqs").join(n)).unwrap();
+        }
+        std::fs::write(root.join("r.toml"), RECIPE).unwrap();
+        ok(&root, &["--out", "full/ds", "--jobs", "2"]);
+        root.join("full/ds")
+    })
+}
+
 /// A sequence from `snowkey simulate scene` (3 frames, 20 ms event steps, no motion blur:
 /// quick), generated once per test process under `CARGO_TARGET_TMPDIR`; `night`: `--night`.
 pub fn scene(name: &str, night: bool, seed: u64) -> PathBuf {
