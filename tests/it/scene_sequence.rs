@@ -134,7 +134,13 @@ fn rectify_map_moves_raw_events_into_the_frame() {
 #[test]
 fn same_seed_gives_byte_identical_folders_for_any_thread_count() {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = small(true, 5);
+    // 10 ms event-view steps (4 instead of 20 over the 40 ms): the same parallel
+    // rendering and event code per step, 2.4x less work per run (4 runs here).
+    let coarse = |seed| SceneConfig {
+        dt_us: 10_000,
+        ..small(true, seed)
+    };
+    let cfg = coarse(5);
     // Explicit pools: the default pool has one thread on a 1-CPU runner.
     let run = |threads: usize| {
         let out = dir.path().join(format!("t{threads}"));
@@ -151,7 +157,7 @@ fn same_seed_gives_byte_identical_folders_for_any_thread_count() {
     assert_eq!(run(3), ha, "3 threads");
     // another seed gives another street
     let c = dir.path().join("c");
-    generate(&small(true, 6), &c);
+    generate(&coarse(6), &c);
     let hc = hashes(&c);
     let frame = PathBuf::from("images/left/rectified/000000.png");
     assert_ne!(ha[&frame], hc[&frame]);

@@ -19,7 +19,7 @@ const ARGS: [&str; 14] = [
     "--exposure-us",
     "5000",
     "--dt-us",
-    "2000",
+    "10000", // 4 event-view steps over the 40 ms (not the default 1000): 2.4x cheaper than 2000
     "--blur-samples",
     "1",
     "--seed",
@@ -100,7 +100,7 @@ fn simulate_scene_writes_the_documented_sequence_and_needs_force_to_replace_it()
         frames: 2,
         fps: 50.0,
         exposure_us: 5000,
-        dt_us: 2000,
+        dt_us: 10_000,
         blur_samples: 1,
         seed: 11,
         t0_us: 7_000_000,
