@@ -18,6 +18,10 @@ use super::rules::pixel_flags;
 use super::{CompositeError, CompositeParams, Composited, Counts, Frame};
 use crate::events::{Events, EventsError, Micros, SensorSize};
 
+/// With lazy eviction the compositor holds up to 4/3 of the snow its look-ahead needs
+/// (see [`Compositor::process`]): reserve `needed + needed / HELD_SLACK`.
+pub const HELD_SLACK: usize = 3;
+
 /// Streaming operator of §4–§6. Feed with [`push_snow`](Self::push_snow) /
 /// [`push_background`](Self::push_background), collect with [`process`](Self::process),
 /// end with [`finish_snow`](Self::finish_snow), [`finish_background`](Self::finish_background)
@@ -349,11 +353,12 @@ impl Compositor {
         self.bg_base += end as u64;
         let consumed = self.cur.apply.min(self.cur.emit);
         let n = self.track.evictable(consumed);
-        // Drop a prefix only once it is at least as long as what stays (or at the end):
-        // the rest of the held events moves to the front, so evicting each call's few
-        // moved the whole look-ahead every call (a third of a sample's merge time); this
-        // way each event moves about once, and at most twice the look-ahead is held.
-        if n > 0 && (2 * n >= self.track.len() || (self.snow_done && self.bg_done)) {
+        // Drop a prefix only once it is at least a quarter of what is held (or at the
+        // end): the rest of the held events moves to the front, so evicting each call's
+        // few moved the whole look-ahead every call (a third of a sample's merge time);
+        // this way each event moves at most three times, and what is held stays within
+        // 4/3 of what must be (the snow capacity to reserve: [`HELD_SLACK`]).
+        if n > 0 && (4 * n >= self.track.len() || (self.snow_done && self.bg_done)) {
             if let Some(acc) = &mut self.coverage {
                 acc.feed(&self.track, 0..n);
             }

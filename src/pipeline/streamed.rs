@@ -73,7 +73,12 @@ pub fn composite_pieces(
     if e1 <= e0 {
         return Err(crate::render::RenderError::Exposure { t0: e0.0, t1: e1.0 }.into());
     }
-    let mut c = Compositor::new(frame, params, held(look_ahead))?;
+    let need = held(look_ahead);
+    let mut c = Compositor::new(
+        frame,
+        params,
+        need + need / crate::composite::stream::HELD_SLACK,
+    )?;
     // Only the window is kept: the events outside it are not decided.
     c.set_output_window(w0, w1);
     // The matte from the compositor's own presence pairing (one pass for both).
