@@ -8,7 +8,7 @@ mod summary;
 mod units;
 
 pub use merge::{kmerge, kmerge_by_index};
-pub use summary::{EventSummary, Tally};
+pub use summary::{EventSummary, Run, Tally};
 pub use units::{Micros, SensorSize};
 
 use thiserror::Error;

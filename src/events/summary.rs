@@ -70,6 +70,40 @@ impl EventSummary {
     }
 }
 
+/// Counts and sums of consecutive events at one time, gathered by a decoder in registers
+/// and added to a [`Tally`] at the next time change ([`Tally::put_run`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Run {
+    pub n: u64,
+    pub on: u64,
+    pub sum_x: u64,
+    pub sum_y: u64,
+    pub max_x: u16,
+    pub max_y: u16,
+}
+
+impl Run {
+    /// One event.
+    #[inline(always)]
+    pub fn put(&mut self, x: u16, y: u16, p: u8) {
+        self.n += 1;
+        self.on += p as u64;
+        self.sum_x += x as u64;
+        self.sum_y += y as u64;
+        self.max_x = self.max_x.max(x);
+        self.max_y = self.max_y.max(y);
+    }
+
+    /// Add the run to `out` at time `t` (when it holds events) and empty it.
+    #[inline(always)]
+    pub fn flush(&mut self, t: i64, out: &mut Tally) {
+        if self.n > 0 {
+            out.put_run(t, self);
+            *self = Run::default();
+        }
+    }
+}
+
 /// Tallies events one at a time (or `n` at one time and row, as EVT 3.0 vectors carry
 /// them) into an [`EventSummary`], counting backward time steps on the way: what a
 /// decoder writes to instead of event arrays when only the summary is wanted. Plain
@@ -151,6 +185,18 @@ impl Tally {
         self.sum_y += y as u64 * n;
     }
 
+    /// A run of events at one time `t`, folded by the caller ([`Run`]; `run.n > 0`): the
+    /// same as [`Tally::put`] for each of them, with one time comparison for all.
+    #[inline(always)]
+    pub fn put_run(&mut self, t: i64, run: &Run) {
+        self.time(t, run.n);
+        self.on += run.on;
+        self.max_x = self.max_x.max(run.max_x);
+        self.max_y = self.max_y.max(run.max_y);
+        self.sum_x += run.sum_x;
+        self.sum_y += run.sum_y;
+    }
+
     #[inline(always)]
     fn time(&mut self, t: i64, n: u64) {
         if t != self.t_last {
@@ -219,6 +265,23 @@ mod tests {
         let mut s = EventSummary::default();
         s.add(&e);
         assert_eq!(t.finish(), (s, 1));
+    }
+
+    #[test]
+    fn runs_equal_events_one_by_one() {
+        let evs = [(3u16, 1u16, 10i64, 1u8), (5, 2, 10, 0), (9, 7, 10, 1), (1, 0, 7, 1)];
+        let (mut one, mut runs) = (Tally::new(), Tally::new());
+        let mut r = Run::default();
+        for (i, &(x, y, t, p)) in evs.iter().enumerate() {
+            one.put(x, y, t, p);
+            r.put(x, y, p);
+            if evs.get(i + 1).is_none_or(|e| e.2 != t) {
+                r.flush(t, &mut runs);
+            }
+        }
+        assert_eq!(r, Run::default());
+        assert_eq!(runs.finish(), one.finish());
+        assert_eq!(runs.finish().1, 1);
     }
 
     #[test]

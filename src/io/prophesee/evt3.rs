@@ -4,7 +4,7 @@
 
 use super::raw::WordDecoder;
 use super::spare::{with_spare, Discard, Put};
-use crate::events::{Events, SensorSize, Tally};
+use crate::events::{Events, Run, SensorSize, Tally};
 use crate::io::DecodeReport;
 
 const TIME_HIGH_RANGE: i64 = 1 << 24;
@@ -63,9 +63,52 @@ impl Evt3Decoder {
     }
 
     /// [`Evt3Decoder::decode`] into a running summary instead of event arrays.
+    ///
+    /// The word loop of [`Self::step`] specialised for the common words (ADDR_Y, ADDR_X,
+    /// TIME_LOW): the row, time and the counts and sums of the events since the last
+    /// time change ([`Run`]) stay in locals (registers), and the tally takes a run at
+    /// each time change, so an event costs a few adds and compares and no time compare.
+    /// Other words flush the run and take the general path, so the tally sees the same
+    /// events in the same order as event by event.
     pub fn tally(&mut self, bytes: &[u8], out: &mut Tally) {
         let bytes = self.start(&bytes[..bytes.len() & !1]);
-        self.decode_chunk(bytes, out);
+        // A local copy: the tally's fields stay in registers across the loop.
+        let mut acc = *out;
+        let (width, height) = (self.width, self.height);
+        let (mut y, mut y_inside, mut t) = (self.y, self.y_inside, self.t);
+        let mut run = Run::default();
+        let mut dropped = 0u64;
+        for c in bytes.chunks_exact(2) {
+            let w = u16::from_le_bytes([c[0], c[1]]);
+            match w >> 12 {
+                0x0 => {
+                    y = w & 0x7FF;
+                    y_inside = (y as u32) < height;
+                }
+                0x2 => {
+                    let x = w & 0x7FF;
+                    if y_inside && (x as u32) < width {
+                        run.put(x, y, ((w >> 11) & 1) as u8);
+                    } else {
+                        dropped += 1;
+                    }
+                }
+                0x6 => {
+                    run.flush(t, &mut acc);
+                    t = self.time_base | (w & 0xFFF) as i64;
+                }
+                _ => {
+                    run.flush(t, &mut acc);
+                    (self.y, self.y_inside, self.t) = (y, y_inside, t);
+                    self.step(w, &mut acc);
+                    (y, y_inside, t) = (self.y, self.y_inside, self.t);
+                }
+            }
+        }
+        run.flush(t, &mut acc);
+        (self.y, self.y_inside, self.t) = (y, y_inside, t);
+        self.report.dropped_outside += dropped;
+        *out = acc;
     }
 
     /// Before the first TIME_HIGH: skip (and count) the words before it, take it, and
@@ -91,11 +134,38 @@ impl Evt3Decoder {
         }
     }
 
+    /// [`Self::step`] over the words of `bytes`, the common words (ADDR_Y, ADDR_X,
+    /// TIME_LOW) with the row and time in locals.
     #[inline(always)]
     fn decode_chunk<S: Put>(&mut self, bytes: &[u8], out: &mut S) {
+        let (width, height) = (self.width, self.height);
+        let (mut y, mut y_inside, mut t) = (self.y, self.y_inside, self.t);
+        let mut dropped = 0u64;
         for c in bytes.chunks_exact(2) {
-            self.step(u16::from_le_bytes([c[0], c[1]]), out);
+            let w = u16::from_le_bytes([c[0], c[1]]);
+            match w >> 12 {
+                0x0 => {
+                    y = w & 0x7FF;
+                    y_inside = (y as u32) < height;
+                }
+                0x2 => {
+                    let x = w & 0x7FF;
+                    if y_inside && (x as u32) < width {
+                        out.put(x, y, t, ((w >> 11) & 1) as u8);
+                    } else {
+                        dropped += 1;
+                    }
+                }
+                0x6 => t = self.time_base | (w & 0xFFF) as i64,
+                _ => {
+                    (self.y, self.y_inside, self.t) = (y, y_inside, t);
+                    self.step(w, out);
+                    (y, y_inside, t) = (self.y, self.y_inside, self.t);
+                }
+            }
         }
+        (self.y, self.y_inside, self.t) = (y, y_inside, t);
+        self.report.dropped_outside += dropped;
     }
 
     /// One word (the decoder has started).
