@@ -177,19 +177,20 @@ impl EvsnowH5Writer {
         let out = TempOutput::new(path)?;
         let file = crate::io::dsec::h5write::create_file(out.tmp_path(), path)?;
         let c = 16384;
+        let queue = crate::io::dsec::h5write::WriteQueue::new();
         let label = if with_label {
             Some(ColumnWriter::create(
-                path, &file, "label", "label", c, comp,
+                path, &file, "label", "label", c, comp, &queue,
             )?)
         } else {
             None
         };
         Ok(Self {
             path: path.to_path_buf(),
-            x: ColumnWriter::create(path, &file, "x", "x", c, comp)?,
-            y: ColumnWriter::create(path, &file, "y", "y", c, comp)?,
-            t: ColumnWriter::create(path, &file, "t", "t", c, comp)?,
-            p: ColumnWriter::create(path, &file, "p", "p", c, comp)?,
+            x: ColumnWriter::create(path, &file, "x", "x", c, comp, &queue)?,
+            y: ColumnWriter::create(path, &file, "y", "y", c, comp, &queue)?,
+            t: ColumnWriter::create(path, &file, "t", "t", c, comp, &queue)?,
+            p: ColumnWriter::create(path, &file, "p", "p", c, comp, &queue)?,
             label,
             last_t: None,
             file,

@@ -12,9 +12,12 @@
 use super::h5util::h5err;
 use crate::io::IoError;
 use rayon::prelude::*;
+use std::collections::VecDeque;
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
+use std::sync::mpsc::{channel, sync_channel, Receiver, Sender, TryRecvError};
+use std::sync::{Arc, Mutex};
 
 /// Compression of the event datasets snowkey writes (`--compression`, recipe
 /// `[output] compression`). Levels are Blosc's `clevel` (1..=9, what the file records and
@@ -108,21 +111,163 @@ impl FromStr for Compression {
 /// libhdf5 calls (and the file's bytes) is the same for every thread count.
 const BATCH_CHUNKS: usize = 32;
 
+/// Compressed batches not yet written, at most this many per file (then the writer waits
+/// for the oldest): bounds the memory of the batches in flight (~2 MB each).
+const MAX_PENDING: usize = 8;
+
+/// The batches of the columns of one file on their way to libhdf5, in the order the
+/// columns handed them over: batches are compressed on the rayon pool while the caller
+/// goes on, and written (`H5Dwrite_chunk`) strictly in that order, so the file's bytes
+/// are those of writing every batch at once. One queue per file, shared by its
+/// [`ColumnWriter`]s; used from the file's writer thread only.
+#[derive(Clone, Default)]
+pub(crate) struct WriteQueue(Arc<Mutex<QueueInner>>);
+
+#[derive(Default)]
+struct QueueInner {
+    pending: VecDeque<Pending>,
+    /// Chunk buffers of written batches, for the next ones.
+    free: Vec<Vec<Vec<u8>>>,
+}
+
+/// A batch handed over: where it goes and its chunks (compressed, or why not) to come.
+struct Pending {
+    ds: hdf5::Dataset,
+    object: String,
+    chunk: usize,
+    /// Values of the dataset before the batch, and after it.
+    start: u64,
+    end: u64,
+    rx: Receiver<Result<Vec<Vec<u8>>, String>>,
+}
+
+impl WriteQueue {
+    pub(crate) fn new() -> Self {
+        Self::default()
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, QueueInner> {
+        // Only the writer thread takes the lock; a panic while it held it leaves a
+        // consistent queue (written batches are popped after their writes).
+        self.0.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Write the finished batches at the head of the queue; wait for the oldest while
+    /// more than `keep` are pending.
+    fn pump(&self, path: &Path, keep: usize) -> Result<(), IoError> {
+        let mut q = self.lock();
+        while let Some(head) = q.pending.front() {
+            let done = if q.pending.len() > keep {
+                head.rx.recv().map_err(|_| "the compression job stopped".to_string())
+            } else {
+                match head.rx.try_recv() {
+                    Ok(r) => Ok(r),
+                    Err(TryRecvError::Empty) => break,
+                    Err(TryRecvError::Disconnected) => Err("the compression job stopped".into()),
+                }
+            };
+            let head = q.pending.pop_front().expect("head exists");
+            let packed = done.and_then(|r| r).map_err(|e| {
+                h5err(path, &head.object, format!("compressing failed: {e}"))
+            })?;
+            write_chunks(path, &head.ds, &head.object, head.chunk, head.start, head.end, &packed)?;
+            q.free.push(packed);
+        }
+        Ok(())
+    }
+
+    /// Write every pending batch.
+    fn drain(&self, path: &Path) -> Result<(), IoError> {
+        self.pump(path, 0)
+    }
+}
+
+/// Resize `ds` to `end` values and write `packed` (compressed chunks from value `start`).
+fn write_chunks(
+    path: &Path,
+    ds: &hdf5::Dataset,
+    object: &str,
+    chunk: usize,
+    start: u64,
+    end: u64,
+    packed: &[Vec<u8>],
+) -> Result<(), IoError> {
+    ds.resize(end as usize)
+        .map_err(|e| h5err(path, object, format!("writing failed: {e}")))?;
+    let id = ds.id();
+    for (k, data) in packed.iter().enumerate() {
+        let offset = [(start + (k * chunk) as u64) as hdf5_sys::h5::hsize_t];
+        // SAFETY: a live dataset id, a 1-element offset for this 1-D dataset, and a
+        // buffer of `data.len()` bytes; libhdf5 calls are serialised by its lock.
+        let failed = hdf5::sync::sync(|| {
+            let rc = unsafe {
+                hdf5_sys::h5d::H5Dwrite_chunk(
+                    id,
+                    hdf5_sys::h5p::H5P_DEFAULT,
+                    0,
+                    offset.as_ptr(),
+                    data.len(),
+                    data.as_ptr().cast(),
+                )
+            };
+            (rc < 0)
+                .then(|| hdf5::Error::query().map_or_else(|e| e.to_string(), |e| e.to_string()))
+        });
+        if let Some(detail) = failed {
+            return Err(h5err(
+                path,
+                object,
+                format!("writing chunk {} failed: {detail}", offset[0] / chunk as u64),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Compress the whole chunks of `src` into `packed` (one buffer per chunk) in parallel.
+fn compress_batch<T: Copy + Sync>(
+    comp: Compression,
+    chunk: usize,
+    src: &[T],
+    packed: &mut Vec<Vec<u8>>,
+) -> Result<(), String> {
+    let nchunks = src.len() / chunk;
+    packed.resize_with(nchunks, Vec::new);
+    let elem = std::mem::size_of::<T>();
+    let failed = src[..nchunks * chunk]
+        .par_chunks(chunk)
+        .zip(packed.par_iter_mut())
+        .map(|(src, dst)| {
+            // SAFETY: `T` is a plain integer type (H5Type + Copy), viewed as bytes.
+            let bytes = unsafe {
+                std::slice::from_raw_parts(src.as_ptr().cast::<u8>(), std::mem::size_of_val(src))
+            };
+            compress_chunk(comp, elem, bytes, dst)
+        })
+        .find_any(|r| r.is_err());
+    match failed {
+        Some(Err(e)) => Err(e),
+        _ => Ok(()),
+    }
+}
+
 /// A resizable, chunked 1-D dataset fed in pieces. Full chunks are compressed in
-/// parallel batches and written with `H5Dwrite_chunk`; [`ColumnWriter::finish`] writes the
-/// last, partial chunk (padded with zeros, the fill value, as libhdf5 stores edge chunks).
+/// parallel batches and written with `H5Dwrite_chunk` through the file's [`WriteQueue`];
+/// [`ColumnWriter::finish`] writes the last, partial chunk (padded with zeros, the fill
+/// value, as libhdf5 stores edge chunks) and everything still queued.
 pub(crate) struct ColumnWriter<T> {
     ds: hdf5::Dataset,
     comp: Compression,
     buf: Vec<T>,
     chunk: usize,
-    /// Compressed chunks of the current batch (buffers reused from batch to batch).
-    packed: Vec<Vec<u8>>,
+    queue: WriteQueue,
+    /// Buffers of batches compressed, back from the jobs for reuse.
+    back: (Sender<Vec<T>>, Receiver<Vec<T>>),
     written: u64,
     object: String,
 }
 
-impl<T: hdf5::H5Type + Copy + Default + Send + Sync> ColumnWriter<T> {
+impl<T: hdf5::H5Type + Copy + Default + Send + Sync + 'static> ColumnWriter<T> {
     pub(crate) fn create(
         path: &Path,
         parent: &hdf5::Group,
@@ -130,6 +275,7 @@ impl<T: hdf5::H5Type + Copy + Default + Send + Sync> ColumnWriter<T> {
         object: &str,
         chunk: usize,
         comp: Compression,
+        queue: &WriteQueue,
     ) -> Result<Self, IoError> {
         let chunk = chunk.max(1);
         let comp = comp
@@ -150,7 +296,8 @@ impl<T: hdf5::H5Type + Copy + Default + Send + Sync> ColumnWriter<T> {
             comp,
             buf: Vec::with_capacity(chunk * BATCH_CHUNKS),
             chunk,
-            packed: Vec::new(),
+            queue: queue.clone(),
+            back: channel(),
             written: 0,
             object: object.to_string(),
         })
@@ -179,85 +326,58 @@ impl<T: hdf5::H5Type + Copy + Default + Send + Sync> ColumnWriter<T> {
         self.extend(path, std::slice::from_ref(&v))
     }
 
-    /// Write what is buffered, the last chunk padded; the writer must not be fed after.
+    /// Write what is buffered, the last chunk padded, and everything the file's queue
+    /// holds; the writer must not be fed after.
     pub(crate) fn finish(&mut self, path: &Path) -> Result<(), IoError> {
         let n = self.buf.len();
-        if n == 0 {
-            return Ok(());
+        if n > 0 {
+            let padded = n.div_ceil(self.chunk) * self.chunk;
+            self.buf.resize(padded, T::default());
+            self.write_batch(path, n)?;
         }
-        let padded = n.div_ceil(self.chunk) * self.chunk;
-        self.buf.resize(padded, T::default());
-        self.write_batch(path, n)
+        self.queue.drain(path)
     }
 
-    /// Compress `self.buf` (whole chunks) in parallel and write it: `len` values of it
-    /// belong to the dataset (fewer than the buffer only at the end).
+    /// Hand `self.buf` (whole chunks) over to be compressed and written: `len` values of
+    /// it belong to the dataset (fewer than the buffer only at the end). From a rayon
+    /// worker (a pipeline job) the batch is compressed right here on the pool (a worker
+    /// must not wait for jobs queued behind it); from any other thread on the pool while
+    /// the caller goes on.
     fn write_batch(&mut self, path: &Path, len: usize) -> Result<(), IoError> {
-        let chunk = self.chunk;
-        let nchunks = self.buf.len() / chunk;
-        if self.packed.len() < nchunks {
-            self.packed.resize_with(nchunks, Vec::new);
-        }
-        let comp = self.comp;
-        let elem = std::mem::size_of::<T>();
-        let failed = self.buf[..nchunks * chunk]
-            .par_chunks(chunk)
-            .zip(self.packed[..nchunks].par_iter_mut())
-            .map(|(src, dst)| {
-                // SAFETY: `T` is a plain integer type (H5Type + Copy), viewed as bytes.
-                let bytes = unsafe {
-                    std::slice::from_raw_parts(
-                        src.as_ptr().cast::<u8>(),
-                        std::mem::size_of_val(src),
-                    )
-                };
-                compress_chunk(comp, elem, bytes, dst)
-            })
-            .find_any(|r| r.is_err());
-        if let Some(Err(e)) = failed {
-            return Err(h5err(
-                path,
-                &self.object,
-                format!("compressing failed: {e}"),
-            ));
-        }
-        let end = self.written + len as u64;
-        self.ds
-            .resize(end as usize)
-            .map_err(|e| h5err(path, &self.object, format!("writing failed: {e}")))?;
-        let id = self.ds.id();
-        for (k, data) in self.packed[..nchunks].iter().enumerate() {
-            let offset = [(self.written + (k * chunk) as u64) as hdf5_sys::h5::hsize_t];
-            // SAFETY: a live dataset id, a 1-element offset for this 1-D dataset, and a
-            // buffer of `data.len()` bytes; libhdf5 calls are serialised by its lock.
-            let failed = hdf5::sync::sync(|| {
-                let rc = unsafe {
-                    hdf5_sys::h5d::H5Dwrite_chunk(
-                        id,
-                        hdf5_sys::h5p::H5P_DEFAULT,
-                        0,
-                        offset.as_ptr(),
-                        data.len(),
-                        data.as_ptr().cast(),
-                    )
-                };
-                (rc < 0)
-                    .then(|| hdf5::Error::query().map_or_else(|e| e.to_string(), |e| e.to_string()))
-            });
-            if let Some(detail) = failed {
-                return Err(h5err(
-                    path,
-                    &self.object,
-                    format!(
-                        "writing chunk {} failed: {detail}",
-                        offset[0] / chunk as u64
-                    ),
-                ));
-            }
-        }
+        let (chunk, comp) = (self.chunk, self.comp);
+        let start = self.written;
+        let end = start + len as u64;
         self.written = end;
-        self.buf.clear();
-        Ok(())
+        let mut packed = self.queue.lock().free.pop().unwrap_or_default();
+        let (tx, rx) = sync_channel(1);
+        if rayon::current_thread_index().is_some() {
+            let r = compress_batch(comp, chunk, &self.buf, &mut packed);
+            let _ = tx.send(r.map(|()| packed));
+            self.buf.clear();
+        } else {
+            let fresh = self
+                .back
+                .1
+                .try_recv()
+                .unwrap_or_else(|_| Vec::with_capacity(chunk * BATCH_CHUNKS));
+            let mut src = std::mem::replace(&mut self.buf, fresh);
+            let back = self.back.0.clone();
+            rayon::spawn(move || {
+                let r = compress_batch(comp, chunk, &src, &mut packed);
+                let _ = tx.send(r.map(|()| packed));
+                src.clear();
+                let _ = back.send(src);
+            });
+        }
+        self.queue.lock().pending.push_back(Pending {
+            ds: self.ds.clone(),
+            object: self.object.clone(),
+            chunk,
+            start,
+            end,
+            rx,
+        });
+        self.queue.pump(path, MAX_PENDING)
     }
 }
 

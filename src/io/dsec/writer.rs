@@ -9,7 +9,7 @@
 //! every window up to the end; the entries past the last event equal the event count.
 
 use super::h5util::h5err;
-use super::h5write::{ColumnWriter, Compression, TempOutput};
+use super::h5write::{ColumnWriter, Compression, TempOutput, WriteQueue};
 use super::reader::{MAX_MS_TO_IDX, MS_TO_IDX_SLACK};
 use crate::events::Events;
 use crate::io::{EventSink, IoError};
@@ -72,6 +72,7 @@ impl DsecWriter {
             .map_err(|e| h5err(path, "events", format!("cannot create: {e}")))?;
         let comp = opts.compression;
         let c = opts.chunk;
+        let queue = WriteQueue::new();
         let label = if opts.with_label {
             Some(ColumnWriter::create(
                 path,
@@ -80,6 +81,7 @@ impl DsecWriter {
                 "events/label",
                 c,
                 comp,
+                &queue,
             )?)
         } else {
             None
@@ -87,12 +89,12 @@ impl DsecWriter {
         Ok(Self {
             path: path.to_path_buf(),
             opts,
-            x: ColumnWriter::create(path, &g, "x", "events/x", c, comp)?,
-            y: ColumnWriter::create(path, &g, "y", "events/y", c, comp)?,
-            t: ColumnWriter::create(path, &g, "t", "events/t", c, comp)?,
-            p: ColumnWriter::create(path, &g, "p", "events/p", c, comp)?,
+            x: ColumnWriter::create(path, &g, "x", "events/x", c, comp, &queue)?,
+            y: ColumnWriter::create(path, &g, "y", "events/y", c, comp, &queue)?,
+            t: ColumnWriter::create(path, &g, "t", "events/t", c, comp, &queue)?,
+            p: ColumnWriter::create(path, &g, "p", "events/p", c, comp, &queue)?,
             label,
-            ms_to_idx: ColumnWriter::create(path, &file, "ms_to_idx", "ms_to_idx", 4096, comp)?,
+            ms_to_idx: ColumnWriter::create(path, &file, "ms_to_idx", "ms_to_idx", 4096, comp, &queue)?,
             t_offset: opts.t_offset,
             last_t: None,
             end: None,
@@ -120,25 +122,32 @@ impl DsecWriter {
         };
         let off = *self.t_offset.get_or_insert(first);
         let base = self.len();
+        // The batch is sorted: its first and last times bound the relative times.
+        let last = *ev.t.last().expect("non-empty");
+        if u32::try_from(first - off).is_err() || u32::try_from(last - off).is_err() {
+            let t = *ev
+                .t
+                .iter()
+                .find(|&&t| u32::try_from(t - off).is_err())
+                .expect("an event outside the range");
+            let r = t - off;
+            return Err(h5err(
+                &self.path,
+                "events/t",
+                format!(
+                    "event at {t} µs is {r} µs from t_offset {off} µs, outside the u32 \
+                     range DSEC stores (split the stream or choose another t_offset)"
+                ),
+            ));
+        }
         let mut rel = std::mem::take(&mut self.rel);
         rel.clear();
-        for (i, &t) in ev.t.iter().enumerate() {
-            let r = t - off;
-            let Ok(r32) = u32::try_from(r) else {
-                return Err(h5err(
-                    &self.path,
-                    "events/t",
-                    format!(
-                        "event at {t} µs is {r} µs from t_offset {off} µs, outside the u32 \
-                         range DSEC stores (split the stream or choose another t_offset)"
-                    ),
-                ));
-            };
-            // ms_to_idx[ms] = first index with t >= ms * 1000 (searchsorted left).
-            while (self.ms_to_idx.len() as i64) * 1000 <= r {
-                self.ms_to_idx.push(&self.path, base + i as u64)?;
-            }
-            rel.push(r32);
+        rel.extend(ev.t.iter().map(|&t| (t - off) as u32));
+        // ms_to_idx[ms] = first index with t >= ms * 1000 (searchsorted left).
+        while (self.ms_to_idx.len() as i64) * 1000 <= last - off {
+            let at = self.ms_to_idx.len() as i64 * 1000;
+            let i = rel.partition_point(|&r| (r as i64) < at);
+            self.ms_to_idx.push(&self.path, base + i as u64)?;
         }
         self.x.extend(&self.path, &ev.x)?;
         self.y.extend(&self.path, &ev.y)?;
