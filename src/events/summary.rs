@@ -269,7 +269,12 @@ mod tests {
 
     #[test]
     fn runs_equal_events_one_by_one() {
-        let evs = [(3u16, 1u16, 10i64, 1u8), (5, 2, 10, 0), (9, 7, 10, 1), (1, 0, 7, 1)];
+        let evs = [
+            (3u16, 1u16, 10i64, 1u8),
+            (5, 2, 10, 0),
+            (9, 7, 10, 1),
+            (1, 0, 7, 1),
+        ];
         let (mut one, mut runs) = (Tally::new(), Tally::new());
         let mut r = Run::default();
         for (i, &(x, y, t, p)) in evs.iter().enumerate() {

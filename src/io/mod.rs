@@ -11,6 +11,7 @@ pub mod images;
 pub mod npy;
 pub mod npy_header;
 pub mod npz;
+mod prefetch;
 pub mod prophesee;
 
 pub use dispatch::{
@@ -18,6 +19,7 @@ pub use dispatch::{
     CsvOptions, DecodeReport, Format, OpenOptions, TimeUnit,
 };
 pub use dsec::Compression;
+pub use prefetch::Prefetch;
 
 use crate::events::{Events, SensorSize};
 use std::path::{Path, PathBuf};

@@ -158,7 +158,9 @@ impl WriteQueue {
         let mut q = self.lock();
         while let Some(head) = q.pending.front() {
             let done = if q.pending.len() > keep {
-                head.rx.recv().map_err(|_| "the compression job stopped".to_string())
+                head.rx
+                    .recv()
+                    .map_err(|_| "the compression job stopped".to_string())
             } else {
                 match head.rx.try_recv() {
                     Ok(r) => Ok(r),
@@ -167,10 +169,18 @@ impl WriteQueue {
                 }
             };
             let head = q.pending.pop_front().expect("head exists");
-            let packed = done.and_then(|r| r).map_err(|e| {
-                h5err(path, &head.object, format!("compressing failed: {e}"))
-            })?;
-            write_chunks(path, &head.ds, &head.object, head.chunk, head.start, head.end, &packed)?;
+            let packed = done
+                .and_then(|r| r)
+                .map_err(|e| h5err(path, &head.object, format!("compressing failed: {e}")))?;
+            write_chunks(
+                path,
+                &head.ds,
+                &head.object,
+                head.chunk,
+                head.start,
+                head.end,
+                &packed,
+            )?;
             q.free.push(packed);
         }
         Ok(())
@@ -210,14 +220,16 @@ fn write_chunks(
                     data.as_ptr().cast(),
                 )
             };
-            (rc < 0)
-                .then(|| hdf5::Error::query().map_or_else(|e| e.to_string(), |e| e.to_string()))
+            (rc < 0).then(|| hdf5::Error::query().map_or_else(|e| e.to_string(), |e| e.to_string()))
         });
         if let Some(detail) = failed {
             return Err(h5err(
                 path,
                 object,
-                format!("writing chunk {} failed: {detail}", offset[0] / chunk as u64),
+                format!(
+                    "writing chunk {} failed: {detail}",
+                    offset[0] / chunk as u64
+                ),
             ));
         }
     }
