@@ -7,7 +7,7 @@ use snowkey::composite::{
 };
 use snowkey::events::{Events, Micros, SensorSize};
 use snowkey::io::dsec::{DsecEventFile, DsecWriteOptions, DsecWriter};
-use snowkey::io::{images, open_events, Compression, EventSource, OpenOptions, Prefetch};
+use snowkey::io::{images, open_events, Compression, EventSource, OpenOptions};
 use std::path::{Path, PathBuf};
 
 /// The arguments, boxed to keep the subcommand enum small.
@@ -90,12 +90,8 @@ pub fn run(args: Args) -> Result<()> {
     let params = params(&a)?;
     params.validate().context("invalid composite parameters")?;
     let exposure = a.exposure.as_deref().map(parse_exposure).transpose()?;
-    let batch = a.batch.max(1);
-    // Each input is read (decompressed, decoded) ahead on a thread of its own, one batch
-    // ahead, while this thread composites and writes.
-    let mut bg = Prefetch::new(open(&a.background, frame.size)?, batch, 1);
-    let mut snow = Prefetch::new(open(&a.snow, frame.size)?, batch, 1);
-    let mut ev = Events::new();
+    let mut bg = open(&a.background, frame.size)?;
+    let mut snow = open(&a.snow, frame.size)?;
     let bg_dsec = dsec_span(&a.background)?;
     let bg_offset = bg_dsec.map(|(off, _)| off);
     let mut c = Compositor::new(&frame, &params, 0).context("cannot set up the compositor")?;
@@ -111,13 +107,14 @@ pub fn run(args: Args) -> Result<()> {
     let (mut bg_last, mut snow_last) = (i64::MIN, i64::MIN);
     let (mut bg_done, mut snow_done) = (false, false);
     let mut out = Composited::default();
+    let batch = a.batch.max(1);
     loop {
         if !snow_done && (bg_done || snow_last <= bg_last.saturating_add(ahead)) {
             match snow
-                .next_batch_into(batch, &mut ev)
+                .next_batch(batch)
                 .with_context(|| a.snow.display().to_string())?
             {
-                true => {
+                Some(ev) => {
                     c.push_snow(&ev)
                         .with_context(|| format!("{}", a.snow.display()))?;
                     snow_last = ev.t.last().copied().unwrap_or(snow_last);
@@ -125,22 +122,22 @@ pub fn run(args: Args) -> Result<()> {
                         keep_for_matte(&mut matte_snow, &ev, t0 - look, t1 + look);
                     }
                 }
-                false => {
+                None => {
                     snow_done = true;
                     c.finish_snow();
                 }
             }
         } else if !bg_done {
             match bg
-                .next_batch_into(batch, &mut ev)
+                .next_batch(batch)
                 .with_context(|| a.background.display().to_string())?
             {
-                true => {
+                Some(ev) => {
                     c.push_background(&ev)
                         .with_context(|| format!("{}", a.background.display()))?;
                     bg_last = ev.t.last().copied().unwrap_or(bg_last);
                 }
-                false => {
+                None => {
                     bg_done = true;
                     c.finish_background();
                 }

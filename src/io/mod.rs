@@ -11,7 +11,6 @@ pub mod images;
 pub mod npy;
 pub mod npy_header;
 pub mod npz;
-mod prefetch;
 pub mod prophesee;
 
 pub use dispatch::{
@@ -19,7 +18,6 @@ pub use dispatch::{
     CsvOptions, DecodeReport, Format, OpenOptions, TimeUnit,
 };
 pub use dsec::Compression;
-pub use prefetch::Prefetch;
 
 use crate::events::{Events, SensorSize};
 use std::path::{Path, PathBuf};
