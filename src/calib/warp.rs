@@ -124,9 +124,8 @@ pub fn warp_bilinear<S: WarpSource + ?Sized>(
                 (1.0 - fx) * fy,
                 fx * fy,
             ];
-            for c in 0..3 {
-                out.planes[c][o] =
-                    wt[0] * q[0][c] + wt[1] * q[1][c] + wt[2] * q[2][c] + wt[3] * q[3][c];
+            for (c, plane) in out.planes.iter_mut().enumerate() {
+                plane[o] = wt[0] * q[0][c] + wt[1] * q[1][c] + wt[2] * q[2][c] + wt[3] * q[3][c];
             }
         }
     }

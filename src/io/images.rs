@@ -203,11 +203,9 @@ impl RgbSamples {
     pub fn to_rgb(&self) -> Rgb {
         let n = self.pixels();
         let mut planes = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
-        for i in 0..n {
-            let v = self.rgb_at(i);
-            planes[0][i] = v[0];
-            planes[1][i] = v[1];
-            planes[2][i] = v[2];
+        let [r, g, b] = &mut planes;
+        for (i, ((r, g), b)) in r.iter_mut().zip(g.iter_mut()).zip(b.iter_mut()).enumerate() {
+            [*r, *g, *b] = self.rgb_at(i);
         }
         Rgb {
             width: self.width,
