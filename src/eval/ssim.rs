@@ -20,60 +20,129 @@ pub fn ssim(
     gt: &image::RgbImage,
     conv: Conventions,
 ) -> Result<f64, EvalError> {
-    let rows = eval_rows(pred, gt, conv)?;
-    let a = ImageF64::from_rgb_rows(pred, rows);
-    let b = ImageF64::from_rgb_rows(gt, rows);
-    Ok(ssim_f64(&a, &b, conv))
+    let rows = eval_rows(pred, gt, conv)? as usize;
+    let line = pred.width() as usize * 3;
+    let row = |img: &image::RgbImage, y: usize, out: &mut [f64]| {
+        for (o, &v) in out.iter_mut().zip(&img.as_raw()[y * line..(y + 1) * line]) {
+            *o = v as f64;
+        }
+    };
+    Ok(ssim_rows(
+        rows,
+        pred.width() as usize,
+        |y, out| row(pred, y, out),
+        |y, out| row(gt, y, out),
+        conv,
+    ))
 }
 
 /// SSIM of two float images of the same size (0..255 scale), no cropping.
 pub fn ssim_f64(a: &ImageF64, b: &ImageF64, conv: Conventions) -> f64 {
-    let dims = [a.height, a.width, 3];
-    let (truncate, axes): (f64, &[usize]) = match conv {
-        Conventions::Evsnow => (4.0, &[0, 1, 2]),
-        Conventions::Common => (3.5, &[0, 1]),
+    let line = a.width * 3;
+    let row = |img: &ImageF64, y: usize, out: &mut [f64]| {
+        out.copy_from_slice(&img.data[y * line..(y + 1) * line])
+    };
+    ssim_rows(
+        a.height,
+        a.width,
+        |y, out| row(a, y, out),
+        |y, out| row(b, y, out),
+        conv,
+    )
+}
+
+/// Output rows per strip of [`ssim_rows`].
+const STRIP_ROWS: usize = 32;
+
+/// The SSIM of two `h x w x 3` images given row by row (`row_a(y, out)` fills row `y`).
+///
+/// The five local moments are blurred strip by strip (`STRIP_ROWS` output rows, from the
+/// strip's rows and `r` reflected rows on each side), so only a few strips' moments are in
+/// memory instead of five whole maps: the blur along the rows is the same weighted sum in the
+/// same order as [`blur_axis`] over the whole image (the other axes stay inside a row), and
+/// the map is averaged in the same order, so the result is bit-identical to blurring the
+/// whole arrays (tested).
+fn ssim_rows<A, B>(h: usize, wd: usize, row_a: A, row_b: B, conv: Conventions) -> f64
+where
+    A: Fn(usize, &mut [f64]) + Sync,
+    B: Fn(usize, &mut [f64]) + Sync,
+{
+    let (truncate, in_row): (f64, &[usize]) = match conv {
+        Conventions::Evsnow => (4.0, &[1, 2]),
+        Conventions::Common => (3.5, &[1]),
     };
     let w = gaussian_weights(SIGMA, truncate);
-    let xx: Vec<f64> = a.data.iter().map(|v| v * v).collect();
-    let yy: Vec<f64> = b.data.iter().map(|v| v * v).collect();
-    let xy: Vec<f64> = a.data.iter().zip(&b.data).map(|(u, v)| u * v).collect();
-    let inputs: [&[f64]; 5] = [&a.data, &b.data, &xx, &yy, &xy];
-    let m: Vec<Vec<f64>> = inputs
-        .par_iter()
-        .map(|src| {
-            let mut cur = src.to_vec();
-            for &ax in axes {
-                cur = blur_axis(&cur, dims, ax, &w);
-            }
-            cur
-        })
-        .collect();
-    let c1 = (K1 * DATA_RANGE).powi(2);
-    let c2 = (K2 * DATA_RANGE).powi(2);
+    let r = w.len() / 2;
     let pad = match conv {
         Conventions::Evsnow => 0,
-        Conventions::Common => (w.len() - 1) / 2,
+        Conventions::Common => r,
     };
-    let (h, wd) = (dims[0], dims[1]);
-    let mut sum = 0.0;
-    let mut count = 0usize;
-    for y in pad..h.saturating_sub(pad) {
-        for x in pad..wd.saturating_sub(pad) {
-            for c in 0..3 {
-                let i = (y * wd + x) * 3 + c;
-                let (ux, uy) = (m[0][i], m[1][i]);
-                let vx = m[2][i] - ux * ux;
-                let vy = m[3][i] - uy * uy;
-                let vxy = m[4][i] - ux * uy;
-                let s = ((2.0 * ux * uy + c1) * (2.0 * vxy + c2))
-                    / ((ux * ux + uy * uy + c1) * (vx + vy + c2));
-                sum += s;
-                count += 1;
-            }
-        }
-    }
-    if count == 0 {
+    let (y_end, x_end) = (h.saturating_sub(pad), wd.saturating_sub(pad));
+    if pad >= y_end || pad >= x_end {
         return f64::NAN;
+    }
+    let c1 = (K1 * DATA_RANGE).powi(2);
+    let c2 = (K2 * DATA_RANGE).powi(2);
+    let line = wd * 3;
+    let strips: Vec<usize> = (pad..y_end).step_by(STRIP_ROWS).collect();
+    let maps: Vec<Vec<f64>> = strips
+        .par_iter()
+        .map(|&y0| {
+            let rows = STRIP_ROWS.min(y_end - y0);
+            let ext = rows + 2 * r;
+            let (mut ea, mut eb) = (vec![0.0; ext * line], vec![0.0; ext * line]);
+            for j in 0..ext {
+                let y = reflect(y0 as isize + j as isize - r as isize, h);
+                row_a(y, &mut ea[j * line..(j + 1) * line]);
+                row_b(y, &mut eb[j * line..(j + 1) * line]);
+            }
+            let blur = |src: &[f64]| {
+                // along the rows: -0.0 + w[0] a[0] + w[1] a[1] + ..., as blur_axis sums
+                let mut cur = vec![-0.0; rows * line];
+                for (t, &wt) in w.iter().enumerate() {
+                    for (a, &b) in cur.iter_mut().zip(&src[t * line..(t + rows) * line]) {
+                        *a += wt * b;
+                    }
+                }
+                for &ax in in_row {
+                    cur = blur_axis(&cur, [rows, wd, 3], ax, &w);
+                }
+                cur
+            };
+            let ux = blur(&ea);
+            let uy = blur(&eb);
+            let product = |f: fn(f64, f64) -> f64| -> Vec<f64> {
+                blur(
+                    &ea.iter()
+                        .zip(&eb)
+                        .map(|(&u, &v)| f(u, v))
+                        .collect::<Vec<_>>(),
+                )
+            };
+            let sxx = product(|u, _| u * u);
+            let syy = product(|_, v| v * v);
+            let sxy = product(|u, v| u * v);
+            let mut s = Vec::with_capacity(rows * (x_end - pad) * 3);
+            for k in 0..rows {
+                for i in k * line + pad * 3..k * line + x_end * 3 {
+                    let (ux, uy) = (ux[i], uy[i]);
+                    let vx = sxx[i] - ux * ux;
+                    let vy = syy[i] - uy * uy;
+                    let vxy = sxy[i] - ux * uy;
+                    s.push(
+                        ((2.0 * ux * uy + c1) * (2.0 * vxy + c2))
+                            / ((ux * ux + uy * uy + c1) * (vx + vy + c2)),
+                    );
+                }
+            }
+            s
+        })
+        .collect();
+    // summed in the map's row-major order, whatever the strips
+    let (mut sum, mut count) = (0.0, 0usize);
+    for v in maps.iter().flatten() {
+        sum += v;
+        count += 1;
     }
     sum / count as f64
 }
@@ -237,6 +306,105 @@ mod tests {
                     assert_eq!(bits(&a), bits(&b), "dims {dims:?} axis {axis}");
                 }
             }
+        }
+    }
+
+    /// The whole-array SSIM the strips replaced: five full maps, each blurred along every
+    /// axis by `blur_axis`, the map averaged in row-major order.
+    fn ssim_whole(a: &ImageF64, b: &ImageF64, conv: Conventions) -> f64 {
+        let dims = [a.height, a.width, 3];
+        let (truncate, axes): (f64, &[usize]) = match conv {
+            Conventions::Evsnow => (4.0, &[0, 1, 2]),
+            Conventions::Common => (3.5, &[0, 1]),
+        };
+        let w = gaussian_weights(SIGMA, truncate);
+        let xx: Vec<f64> = a.data.iter().map(|v| v * v).collect();
+        let yy: Vec<f64> = b.data.iter().map(|v| v * v).collect();
+        let xy: Vec<f64> = a.data.iter().zip(&b.data).map(|(u, v)| u * v).collect();
+        let m: Vec<Vec<f64>> = [&a.data, &b.data, &xx, &yy, &xy]
+            .iter()
+            .map(|src| {
+                let mut cur = src.to_vec();
+                for &ax in axes {
+                    cur = blur_axis(&cur, dims, ax, &w);
+                }
+                cur
+            })
+            .collect();
+        let (c1, c2) = ((K1 * DATA_RANGE).powi(2), (K2 * DATA_RANGE).powi(2));
+        let pad = match conv {
+            Conventions::Evsnow => 0,
+            Conventions::Common => (w.len() - 1) / 2,
+        };
+        let (h, wd) = (dims[0], dims[1]);
+        let (mut sum, mut count) = (0.0, 0usize);
+        for y in pad..h.saturating_sub(pad) {
+            for x in pad..wd.saturating_sub(pad) {
+                for c in 0..3 {
+                    let i = (y * wd + x) * 3 + c;
+                    let (ux, uy) = (m[0][i], m[1][i]);
+                    let vx = m[2][i] - ux * ux;
+                    let vy = m[3][i] - uy * uy;
+                    let vxy = m[4][i] - ux * uy;
+                    sum += ((2.0 * ux * uy + c1) * (2.0 * vxy + c2))
+                        / ((ux * ux + uy * uy + c1) * (vx + vy + c2));
+                    count += 1;
+                }
+            }
+        }
+        if count == 0 {
+            return f64::NAN;
+        }
+        sum / count as f64
+    }
+
+    #[test]
+    fn strips_are_bit_identical_to_whole_maps() {
+        let mut x = 99u64;
+        let mut img = |w: usize, h: usize| ImageF64 {
+            width: w,
+            height: h,
+            data: (0..w * h * 3)
+                .map(|_| {
+                    x = x
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    ((x >> 33) % 256) as f64
+                })
+                .collect(),
+        };
+        // strips not dividing the height, one strip, fewer rows than the radius, tall
+        for (w, h) in [
+            (17, 70),
+            (9, 32),
+            (5, 3),
+            (12, 1),
+            (31, 97),
+            (2, 64),
+            (40, 11),
+        ] {
+            let (a, b) = (img(w, h), img(w, h));
+            for c in [Conventions::Evsnow, Conventions::Common] {
+                let (s, t) = (ssim_f64(&a, &b, c), ssim_whole(&a, &b, c));
+                assert_eq!(s.to_bits(), t.to_bits(), "{w}x{h} {c}: {s} vs {t}");
+                assert_eq!(ssim_f64(&a, &a, c).is_nan(), ssim_whole(&a, &a, c).is_nan());
+            }
+        }
+        // and through the u8 entry point, cropped as EVSnow crops
+        let p = image::RgbImage::from_fn(33, 120, |x, y| {
+            image::Rgb([(x * 7 + y) as u8, (x * y) as u8, (y * 3) as u8])
+        });
+        let g = image::RgbImage::from_fn(33, 120, |x, y| image::Rgb([(x * 5) as u8, y as u8, 9]));
+        for c in [Conventions::Evsnow, Conventions::Common] {
+            let rows = eval_rows(&p, &g, c).unwrap();
+            let (a, b) = (
+                ImageF64::from_rgb_rows(&p, rows),
+                ImageF64::from_rgb_rows(&g, rows),
+            );
+            assert_eq!(
+                ssim(&p, &g, c).unwrap().to_bits(),
+                ssim_whole(&a, &b, c).to_bits()
+            );
         }
     }
 
