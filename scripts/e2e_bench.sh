@@ -11,13 +11,15 @@
 #  3. `snowkey inspect rec.raw` against expelliarmus reading it into numpy (whole process).
 #  4. The DSEC writer alone (examples/compression_table, default compression, 2e7 events).
 #
-#   scripts/e2e_bench.sh                   # CONVERT_MS=2000 for a quicker run
+#   scripts/e2e_bench.sh                   # CONVERT_MS=2000 for a quicker run, ROUNDS=5 for more
 #
 # Needs the venv's python with h5py, hdf5plugin, numba, expelliarmus (py/requirements.txt).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 CONVERT_MS=${CONVERT_MS:-8000}
+# Alternating rounds of each comparison (best of them in the table; same-round ratios below).
+ROUNDS=${ROUNDS:-2}
 cargo build --release --bin snowkey --example dsec_synth --example compression_table
 BIN=target/release/snowkey
 DIR=$(mktemp -d /tmp/e2e_bench.XXXXXX)
@@ -96,7 +98,7 @@ PYEOF
 # Warm numba's cache once (compile time is not the pipeline's running cost).
 "$PY" "$DIR/pipeline.py" "$DIR/bg.h5" "$DIR/snow.h5" "$DIR/py_out.h5" >/dev/null
 NIN=$(( $(events_of "$DIR/bg.h5") + $(events_of "$DIR/snow.h5") ))
-for round in 1 2; do
+for round in $(seq 1 "$ROUNDS"); do
   timed "composite_snowkey" "$BIN" composite --background "$DIR/bg.h5" --snow "$DIR/snow.h5" \
     --luminance "$DIR/lum.png" --brightness-value 0.8 --out "$DIR/sk_out.h5"
   timed "composite_python" "$PY" "$DIR/pipeline.py" "$DIR/bg.h5" "$DIR/snow.h5" "$DIR/py_out.h5"
@@ -108,7 +110,7 @@ rm -f "$DIR/bg.h5" "$DIR/snow.h5" "$DIR/sk_out.h5" "$DIR/py_out.h5"
 # 2-4. convert, inspect, writer alone on a simulated recording
 "$BIN" simulate snow --duration-ms "$CONVERT_MS" --out "$DIR/rec.raw" >/dev/null 2>&1
 NREC=$(events_of "$DIR/rec.raw")
-for round in 1 2; do
+for round in $(seq 1 "$ROUNDS"); do
   timed "convert" "$BIN" convert "$DIR/rec.raw" "$DIR/rec.h5"
   timed "inspect_snowkey" "$BIN" inspect "$DIR/rec.raw"
   timed "inspect_expelliarmus" "$PY" -c "import sys; from expelliarmus import Wizard; \
@@ -128,13 +130,18 @@ best = {k: (min(w for w, _, _ in v), min(c for _, c, _ in v), max(m for _, _, m 
 def line(name, n):
     w, c, m = best[name]
     return f"| {name} | {w:.2f} s | {c:.2f} s | {n / w / 1e6:.1f} M/s | {m // 1024} MB |"
-print("| run (best of 2) | wall | CPU | events/s (wall) | peak RSS |\n|---|---|---|---|---|")
+print(f"| run (best of {len(rows['convert'])}) | wall | CPU | events/s (wall) | peak RSS |\n|---|---|---|---|---|")
 print(line("composite_snowkey", nin)); print(line("composite_python", nin))
 print(line("convert", nrec)); print(line("inspect_snowkey", nrec)); print(line("inspect_expelliarmus", nrec))
 r = lambda a, b, i: best[b][i] / best[a][i]
 print(f"\ncomposite: {nin} events in; snowkey {skn} out, {skb / max(skn, 1):.2f} bytes/event; "
       f"python {pyn} out, {pyb / max(pyn, 1):.2f} bytes/event; file size ratio snowkey/python "
       f"{skb / pyb:.3f}")
+pairs = lambda a, b, i: sorted(y[i] / x[i] for x, y in zip(rows[a], rows[b]))
+med = lambda v: v[len(v) // 2] if len(v) % 2 else (v[len(v) // 2 - 1] + v[len(v) // 2]) / 2
+for a, b in [("composite_snowkey", "composite_python"), ("inspect_snowkey", "inspect_expelliarmus")]:
+    v = pairs(a, b, 0)
+    print(f"{b} / {a}, wall, per round: {' '.join(f'{x:.1f}' for x in v)} (median {med(v):.1f}x)")
 print(f"composite speed-up (same run): {r('composite_snowkey', 'composite_python', 0):.1f}x wall, "
       f"{r('composite_snowkey', 'composite_python', 1):.1f}x CPU")
 print(f"convert: {nrec} events (simulate snow --duration-ms {ms}) at "

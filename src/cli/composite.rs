@@ -77,8 +77,10 @@ pub struct CompositeArgs {
     /// Output: DSEC-layout .h5 with events/label.
     #[arg(long)]
     pub out: PathBuf,
-    /// Events per read batch (memory bound of the streaming merge).
-    #[arg(long, default_value_t = 1 << 20)]
+    /// Events per read batch (memory bound of the streaming merge). 2^16: batch buffers
+    /// small enough to be reused from the allocator's free lists instead of fresh pages
+    /// (faster than 2^20 and half the memory; docs/performance.md).
+    #[arg(long, default_value_t = 1 << 16)]
     pub batch: usize,
     #[command(flatten)]
     pub compression: super::CompressionArg,
