@@ -51,6 +51,15 @@ pub fn ssim_f64(a: &ImageF64, b: &ImageF64, conv: Conventions) -> f64 {
     )
 }
 
+/// The SSIM map's value from the blurred moments `[mu_x, mu_y, E[x^2], E[y^2], E[xy]]`.
+#[inline]
+fn ssim_at([ux, uy, sxx, syy, sxy]: [f64; 5]) -> f64 {
+    let c1 = (K1 * DATA_RANGE).powi(2);
+    let c2 = (K2 * DATA_RANGE).powi(2);
+    let (vx, vy, vxy) = (sxx - ux * ux, syy - uy * uy, sxy - ux * uy);
+    ((2.0 * ux * uy + c1) * (2.0 * vxy + c2)) / ((ux * ux + uy * uy + c1) * (vx + vy + c2))
+}
+
 /// Output rows per strip of [`ssim_rows`].
 const STRIP_ROWS: usize = 32;
 
@@ -81,8 +90,6 @@ where
     if pad >= y_end || pad >= x_end {
         return f64::NAN;
     }
-    let c1 = (K1 * DATA_RANGE).powi(2);
-    let c2 = (K2 * DATA_RANGE).powi(2);
     let line = wd * 3;
     let strips: Vec<usize> = (pad..y_end).step_by(STRIP_ROWS).collect();
     let maps: Vec<Vec<f64>> = strips
@@ -125,14 +132,7 @@ where
             let mut s = Vec::with_capacity(rows * (x_end - pad) * 3);
             for k in 0..rows {
                 for i in k * line + pad * 3..k * line + x_end * 3 {
-                    let (ux, uy) = (ux[i], uy[i]);
-                    let vx = sxx[i] - ux * ux;
-                    let vy = syy[i] - uy * uy;
-                    let vxy = sxy[i] - ux * uy;
-                    s.push(
-                        ((2.0 * ux * uy + c1) * (2.0 * vxy + c2))
-                            / ((ux * ux + uy * uy + c1) * (vx + vy + c2)),
-                    );
+                    s.push(ssim_at([ux[i], uy[i], sxx[i], syy[i], sxy[i]]));
                 }
             }
             s
@@ -331,7 +331,6 @@ mod tests {
                 cur
             })
             .collect();
-        let (c1, c2) = ((K1 * DATA_RANGE).powi(2), (K2 * DATA_RANGE).powi(2));
         let pad = match conv {
             Conventions::Evsnow => 0,
             Conventions::Common => (w.len() - 1) / 2,
@@ -342,12 +341,7 @@ mod tests {
             for x in pad..wd.saturating_sub(pad) {
                 for c in 0..3 {
                     let i = (y * wd + x) * 3 + c;
-                    let (ux, uy) = (m[0][i], m[1][i]);
-                    let vx = m[2][i] - ux * ux;
-                    let vy = m[3][i] - uy * uy;
-                    let vxy = m[4][i] - ux * uy;
-                    sum += ((2.0 * ux * uy + c1) * (2.0 * vxy + c2))
-                        / ((ux * ux + uy * uy + c1) * (vx + vy + c2));
+                    sum += ssim_at([m[0][i], m[1][i], m[2][i], m[3][i], m[4][i]]);
                     count += 1;
                 }
             }

@@ -72,7 +72,7 @@ impl Renderer {
             changed: Vec::new(),
             mark: vec![0; n.div_ceil(64)],
             log_dark: log_level(black, 0.0, eps),
-            log_full: (1.0f32 + eps).ln(),
+            log_full: log_level(black, 1.0, eps),
             wx: Vec::new(),
             wy: Vec::new(),
         }
