@@ -233,37 +233,94 @@ pub fn apply_layer(
     layer: usize,
     t_seq: i64,
 ) -> Events {
+    let mut out = Events::new();
+    apply_layer_into(ev, 0..ev.len(), src, target, aug, layer, t_seq, &mut out);
+    out
+}
+
+/// [`apply_layer`] on the events `ev[range]`, appended to `out` (no copy of the input
+/// range, no intermediate batch). Returns how many were appended.
+#[allow(clippy::too_many_arguments)]
+pub fn apply_layer_into(
+    ev: &Events,
+    range: std::ops::Range<usize>,
+    src: SensorSize,
+    target: SensorSize,
+    aug: &SnowAugment,
+    layer: usize,
+    t_seq: i64,
+    out: &mut Events,
+) -> usize {
     let Some(l) = aug.layers.get(layer) else {
-        return Events::new();
+        return 0;
     };
     let h = placement(src, target, &l.jitter);
-    let mut out = Events::with_capacity(ev.len());
+    let before = out.len();
+    out.reserve(range.len());
     // A similarity placement (every placement `placement` builds) has the last row
     // (0, 0, 1) exactly, so `w` is exactly 1 and dividing by it changes nothing: the
     // affine loop skips the two divisions per event and gives the same pixels.
+    // Many events share a source µs (a dense snowfall has tens per µs): the time map, a
+    // division per call, is computed once per distinct source time.
+    let mut map = LastTime::new(l.offset_us, aug.speed, t_seq);
     if placement::is_affine(&h) {
-        for_each_placed(ev, src, aug.flip, |i, x, y| {
+        for_each_placed(ev, range, src, aug.flip, |i, x, y| {
             if let Some((u, v)) = placement::place_affine(&h, x, y, target) {
-                let t = time_map(ev.t[i], l.offset_us, aug.speed, t_seq);
-                out.push(u, v, t, ev.p[i]);
+                out.push(u, v, map.of(ev.t[i]), ev.p[i]);
             }
         });
     } else {
-        for_each_placed(ev, src, aug.flip, |i, x, y| {
+        for_each_placed(ev, range, src, aug.flip, |i, x, y| {
             if let Some((u, v)) = place(&h, x, y, target) {
-                let t = time_map(ev.t[i], l.offset_us, aug.speed, t_seq);
-                out.push(u, v, t, ev.p[i]);
+                out.push(u, v, map.of(ev.t[i]), ev.p[i]);
             }
         });
     }
-    out
+    out.len() - before
+}
+
+/// [`time_map`] with the last source time and its image remembered.
+struct LastTime {
+    offset_us: i64,
+    speed: f64,
+    t_seq: i64,
+    last: Option<(i64, i64)>,
+}
+
+impl LastTime {
+    fn new(offset_us: i64, speed: f64, t_seq: i64) -> Self {
+        Self {
+            offset_us,
+            speed,
+            t_seq,
+            last: None,
+        }
+    }
+
+    #[inline(always)]
+    fn of(&mut self, t: i64) -> i64 {
+        match self.last {
+            Some((s, m)) if s == t => m,
+            _ => {
+                let m = time_map(t, self.offset_us, self.speed, self.t_seq);
+                self.last = Some((t, m));
+                m
+            }
+        }
+    }
 }
 
 /// Call `f(i, x, y)` for every event of `ev` inside the source sensor, with its source
 /// position after the optional flip.
 #[inline(always)]
-fn for_each_placed(ev: &Events, src: SensorSize, flip: bool, mut f: impl FnMut(usize, f64, f64)) {
-    for i in 0..ev.len() {
+fn for_each_placed(
+    ev: &Events,
+    range: std::ops::Range<usize>,
+    src: SensorSize,
+    flip: bool,
+    mut f: impl FnMut(usize, f64, f64),
+) {
+    for i in range {
         if ev.x[i] >= src.width || ev.y[i] >= src.height {
             continue;
         }

@@ -114,6 +114,25 @@ impl Events {
         self.p.extend_from_slice(&other.p);
     }
 
+    /// Room for `n` more events.
+    pub fn reserve(&mut self, n: usize) {
+        self.x.reserve(n);
+        self.y.reserve(n);
+        self.t.reserve(n);
+        self.p.reserve(n);
+    }
+
+    /// Split in two at `k`: `self` keeps `[0, k)`, the rest is returned (only the tail is
+    /// copied).
+    pub fn split_off(&mut self, k: usize) -> Events {
+        Events {
+            x: self.x.split_off(k),
+            y: self.y.split_off(k),
+            t: self.t.split_off(k),
+            p: self.p.split_off(k),
+        }
+    }
+
     pub fn clear(&mut self) {
         self.x.clear();
         self.y.clear();

@@ -110,14 +110,17 @@ impl Grey {
 #[inline]
 pub fn to_u8(v: f64) -> u8 {
     let v = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
-    (v * 255.0 + 0.5).floor() as u8
+    // `v * 255 + 0.5` is in [0.5, 255.5]: truncation is the floor (no libm call on
+    // baseline x86-64, where `floor` is one per channel and pixel).
+    (v * 255.0 + 0.5) as u8
 }
 
 /// Quantise a [0, 1] value to 16 bits: `floor(clamp(v) * 65535 + 0.5)` (NaN -> 0).
 #[inline]
 pub fn to_u16(v: f64) -> u16 {
     let v = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
-    (v * 65535.0 + 0.5).floor() as u16
+    // Positive: truncation is the floor.
+    (v * 65535.0 + 0.5) as u16
 }
 
 fn check_dims(path: &Path, w: u32, h: u32) -> Result<(), IoError> {
@@ -559,6 +562,36 @@ mod tests {
         assert_eq!(to_u8(f64::NAN), 0);
         assert_eq!(to_u16(1.0), 65535);
         assert_eq!(to_u16(0.5), 32768);
+    }
+
+    #[test]
+    fn quantisation_equals_the_floor_formula() {
+        let floor8 = |v: f64| {
+            let v = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
+            (v * 255.0 + 0.5).floor() as u8
+        };
+        let floor16 = |v: f64| {
+            let v = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
+            (v * 65535.0 + 0.5).floor() as u16
+        };
+        // Every 8-bit level and its neighbours in ulps, the rounding edges, a dense sweep.
+        let mut vs: Vec<f64> = vec![-0.0, -1e-300, 1.0, 1.0 + 1e-12, f64::INFINITY];
+        for k in 0..=512u32 {
+            let e = (k as f64 + 0.5) / 255.0;
+            let l = (k as f64 - 0.5) / 65535.0;
+            for v in [e, l] {
+                vs.extend([
+                    v,
+                    f64::from_bits(v.to_bits() + 1),
+                    f64::from_bits(v.to_bits() - 1),
+                ]);
+            }
+        }
+        vs.extend((0..=200_000).map(|i| i as f64 / 200_000.0));
+        for v in vs {
+            assert_eq!(to_u8(v), floor8(v), "{v:e}");
+            assert_eq!(to_u16(v), floor16(v), "{v:e}");
+        }
     }
 
     #[test]

@@ -44,8 +44,9 @@ enum ClipData {
     /// Simulated snowfall, time-sorted.
     Memory(Events),
     /// A DSEC `events.h5` (a recording, or simulated snowfall written to scratch):
-    /// windows through `ms_to_idx`.
-    Dsec(PathBuf),
+    /// windows through `ms_to_idx`. Opened once and shared by every reader, so that its
+    /// chunk locations are looked up once per clip, not once per sample.
+    Dsec(Box<DsecEventFile>),
     /// Any other format: one streaming pass per read.
     Stream(PathBuf, OpenOptions),
 }
@@ -88,19 +89,23 @@ impl ClipEvents {
         let mut w = DsecWriter::create(scratch, opts)?;
         crate::simulate::simulate_snow(params, &mut |b| Ok(w.write(&b, None)?))?;
         w.finish()?;
-        Ok(Self::simulated_at(params, scratch, label))
+        Self::simulated_at(params, scratch, label)
     }
 
     /// A simulated clip already written to `file` (by [`ClipEvents::simulated`] with the
     /// same `params`, e.g. a cache entry).
-    pub fn simulated_at(params: &SnowParams, file: &Path, label: String) -> Self {
-        Self {
+    pub fn simulated_at(
+        params: &SnowParams,
+        file: &Path,
+        label: String,
+    ) -> Result<Self, PipelineError> {
+        Ok(Self {
             size: params.size,
             start: params.start,
             end: params.start + params.duration,
             label,
-            data: ClipData::Dsec(file.to_path_buf()),
-        }
+            data: ClipData::Dsec(Box::new(DsecEventFile::open(file)?)),
+        })
     }
 
     /// Open a recording: `start_us` / `end_us` are relative to its first event (`None`:
@@ -117,8 +122,8 @@ impl ClipEvents {
         };
         let (data, found, first, last) = if is_dsec_h5(path)? {
             let f = DsecEventFile::open(path)?;
-            let data = ClipData::Dsec(path.to_path_buf());
-            (data, Some(f.sensor_size()), f.first_t(), f.last_t())
+            let found = (Some(f.sensor_size()), f.first_t(), f.last_t());
+            (ClipData::Dsec(Box::new(f)), found.0, found.1, found.2)
         } else {
             let mut src = crate::io::open_events(path, &opts)?;
             let (mut first, mut last) = (None, None);
@@ -180,7 +185,7 @@ impl ClipEvents {
             .collect();
         let data = match &self.data {
             ClipData::Memory(ev) => ReaderData::Memory(ev),
-            ClipData::Dsec(path) => ReaderData::Dsec(Box::new(DsecEventFile::open(path)?)),
+            ClipData::Dsec(f) => ReaderData::Dsec(f),
             ClipData::Stream(path, opts) => ReaderData::Held(stream_ranges(path, opts, &clipped)?),
         };
         Ok(RangeReader { clipped, data })
@@ -195,7 +200,7 @@ pub struct RangeReader<'a> {
 
 enum ReaderData<'a> {
     Memory(&'a Events),
-    Dsec(Box<DsecEventFile>),
+    Dsec(&'a DsecEventFile),
     /// One batch per range, decoded when the reader was made.
     Held(Vec<Events>),
 }

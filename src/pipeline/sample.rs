@@ -165,9 +165,8 @@ impl SampleJob<'_> {
                 .haze_thinning
                 .then(|| keep_probability(&gt, &depth, d.haze_a, d.haze_beta)),
         };
-        let file = bg.seq.open_events()?;
         let mut read_bg = |t0, t1| -> Result<(Events, u64), PipelineError> {
-            let raw = file.read_window(t0, t1)?;
+            let raw = bg.events.read_window(t0, t1)?;
             Ok(crate::io::dsec::rectify(&raw, &bg.rectify))
         };
         let st = super::streamed::composite_pieces(

@@ -224,16 +224,17 @@ impl<'a> SnowStream<'a> {
                 let tm = |t: i64| augment::time_map(t, o, s, self.t_seq);
                 let i0 = ev.t.partition_point(|&t| tm(t) < a.0);
                 let i1 = ev.t.partition_point(|&t| tm(t) <= b.0).max(i0);
-                let inr = ev.slice(i0..i1);
-                drop(ev);
-                let layer =
-                    augment::apply_layer(&inr, self.src, self.dst, &self.aug, li, self.t_seq);
-                self.outside += (inr.len() - layer.len()) as u64;
-                if self.pending[li].is_empty() {
-                    self.pending[li] = layer;
-                } else {
-                    self.pending[li].extend_from(&layer);
-                }
+                let placed = augment::apply_layer_into(
+                    &ev,
+                    i0..i1,
+                    self.src,
+                    self.dst,
+                    &self.aug,
+                    li,
+                    self.t_seq,
+                    &mut self.pending[li],
+                );
+                self.outside += (i1 - i0 - placed) as u64;
                 self.pos[li] = p1;
             }
             // Events still to come from this layer map to `tm(p1)` or later.
@@ -262,12 +263,13 @@ fn take_before(ev: &mut Events, t: i64) -> Events {
     if k == ev.len() {
         return std::mem::take(ev);
     }
-    let head = ev.slice(0..k);
-    ev.x.drain(..k);
-    ev.y.drain(..k);
-    ev.t.drain(..k);
-    ev.p.drain(..k);
-    head
+    if k == 0 {
+        return Events::new();
+    }
+    // The events past `t` are few (those mapped to the piece's last µs): they move, the
+    // head is handed over without a copy.
+    let rest = ev.split_off(k);
+    std::mem::replace(ev, rest)
 }
 
 #[cfg(test)]

@@ -21,6 +21,9 @@ pub use super::clip::ClipEvents;
 /// What a sample needs of its background, loaded once per background.
 pub struct BackgroundData {
     pub seq: DsecSequence,
+    /// `events/left/events.h5`, opened once: every sample of the background reads its
+    /// windows through the same handle (chunk locations are looked up once).
+    pub events: crate::io::dsec::DsecEventFile,
     pub rectify: RectifyMap,
     pub calib: CamToCam,
 }
@@ -225,6 +228,7 @@ impl<'a> Sources<'a> {
             })?;
         let calib = CamToCam::from_file(&cal)?;
         Ok(BackgroundData {
+            events: seq.open_events()?,
             seq,
             rectify,
             calib,
@@ -331,7 +335,7 @@ impl<'a> Sources<'a> {
                 cache.entry(&file, &cache.clips, |tmp| {
                     ClipEvents::simulated(&p, tmp, label.clone()).map(drop)
                 })?;
-                Ok(ClipEvents::simulated_at(&p, &file, label))
+                ClipEvents::simulated_at(&p, &file, label)
             }
             (
                 ClipKind::Recording {

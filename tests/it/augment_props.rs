@@ -52,7 +52,39 @@ fn augment() -> impl Strategy<Value = SnowAugment> {
         })
 }
 
+/// Events with many equal times (dt of 0..3 µs), as in a dense snowfall.
+fn dense_stream() -> impl Strategy<Value = Events> {
+    prop::collection::vec((0i64..3, 0..SRC.width, 0..SRC.height, 0u8..2), 0..400).prop_map(|v| {
+        let mut t = 12_345;
+        let mut ev = Events::new();
+        for (dt, x, y, p) in v {
+            t += dt;
+            ev.push(x, y, t, p);
+        }
+        ev
+    })
+}
+
 proptest! {
+    /// `apply_layer` is the per-event map of §3 (flip, placement, time map), event by event,
+    /// whatever it shares between events (the time map of equal source times).
+    #[test]
+    fn apply_layer_is_the_per_event_map(ev in dense_stream(), aug in augment()) {
+        for l in 0..aug.layers.len() {
+            let got = apply_layer(&ev, SRC, DST, &aug, l, 1_000_000);
+            let h = placement(SRC, DST, &aug.layers[l].jitter);
+            let mut want = Events::new();
+            for i in 0..ev.len() {
+                let x = if aug.flip { SRC.width - 1 - ev.x[i] } else { ev.x[i] };
+                if let Some((u, v)) = place(&h, x as f64, ev.y[i] as f64, DST) {
+                    let t = time_map(ev.t[i], aug.layers[l].offset_us, aug.speed, 1_000_000);
+                    want.push(u, v, t, ev.p[i]);
+                }
+            }
+            prop_assert_eq!(got, want);
+        }
+    }
+
     #[test]
     fn speed_then_inverse_is_identity_before_rounding(
         t in -1e12..1e12f64, o in -1e9..1e9f64, s in 0.01..100.0f64,
