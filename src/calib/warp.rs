@@ -106,9 +106,10 @@ pub fn warp_bilinear<S: WarpSource + ?Sized>(
                 outside += 1;
                 continue;
             }
-            let (x0, y0) = (x.floor(), y.floor());
-            let (fx, fy) = (x - x0, y - y0);
-            let (x0, y0) = (x0 as isize, y0 as isize);
+            // floor without the libm call (baseline x86-64 has no rounding instruction):
+            // exact for these magnitudes (|x| < 2^53), the same values as `x.floor()`.
+            let (x0, y0) = (floor_i(x), floor_i(y));
+            let (fx, fy) = (x - x0 as f64, y - y0 as f64);
             let cx = |x: isize| x.clamp(0, sw - 1) as usize;
             let cy = |y: isize| y.clamp(0, sh - 1) as usize;
             let (xa, xb, ya, yb) = (cx(x0), cx(x0 + 1), cy(y0), cy(y0 + 1));
@@ -130,6 +131,13 @@ pub fn warp_bilinear<S: WarpSource + ?Sized>(
         }
     }
     (out, outside)
+}
+
+/// `x.floor() as isize` for finite `x` of a pixel coordinate's magnitude.
+#[inline(always)]
+fn floor_i(x: f64) -> isize {
+    let i = x as isize;
+    i - ((i as f64) > x) as isize
 }
 
 /// Warp a rectified frame (camRect1, e.g. 1440 x 1080) into the event view (camRect0,
@@ -173,4 +181,37 @@ pub fn events_to_frame_view(
         }
     }
     (out, dropped)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::floor_i;
+
+    #[test]
+    fn floor_i_is_the_floor() {
+        let mut xs = vec![
+            -0.99999,
+            -0.5,
+            -1e-300,
+            -0.0,
+            0.0,
+            1e-300,
+            0.5,
+            1.0,
+            1_439.999_999,
+        ];
+        for k in -3..1500 {
+            let v = k as f64;
+            xs.extend([
+                v,
+                f64::from_bits(v.to_bits() + 1),
+                v - 1e-9,
+                v + 1e-9,
+                v + 0.5,
+            ]);
+        }
+        for x in xs {
+            assert_eq!(floor_i(x), x.floor() as isize, "{x:e}");
+        }
+    }
 }

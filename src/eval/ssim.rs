@@ -52,7 +52,7 @@ pub fn ssim_f64(a: &ImageF64, b: &ImageF64, conv: Conventions) -> f64 {
 }
 
 /// The SSIM map's value from the blurred moments `[mu_x, mu_y, E[x^2], E[y^2], E[xy]]`.
-#[inline]
+#[inline(always)]
 fn ssim_at([ux, uy, sxx, syy, sxy]: [f64; 5]) -> f64 {
     let c1 = (K1 * DATA_RANGE).powi(2);
     let c2 = (K2 * DATA_RANGE).powi(2);
@@ -104,13 +104,8 @@ where
                 row_b(y, &mut eb[j * line..(j + 1) * line]);
             }
             let blur = |src: &[f64]| {
-                // along the rows: -0.0 + w[0] a[0] + w[1] a[1] + ..., as blur_axis sums
                 let mut cur = vec![-0.0; rows * line];
-                for (t, &wt) in w.iter().enumerate() {
-                    for (a, &b) in cur.iter_mut().zip(&src[t * line..(t + rows) * line]) {
-                        *a += wt * b;
-                    }
-                }
+                across_rows(&mut cur, src, &w, line);
                 for &ax in in_row {
                     cur = blur_axis(&cur, [rows, wd, 3], ax, &w);
                 }
@@ -131,9 +126,8 @@ where
             let sxy = product(|u, v| u * v);
             let mut s = Vec::with_capacity(rows * (x_end - pad) * 3);
             for k in 0..rows {
-                for i in k * line + pad * 3..k * line + x_end * 3 {
-                    s.push(ssim_at([ux[i], uy[i], sxx[i], syy[i], sxy[i]]));
-                }
+                let span = k * line + pad * 3..k * line + x_end * 3;
+                ssim_span(&[&ux, &uy, &sxx, &syy, &sxy], span, &mut s);
             }
             s
         })
@@ -145,6 +139,56 @@ where
         count += 1;
     }
     sum / count as f64
+}
+
+/// The blur across rows of a strip: `cur[i] += w[t] src[t * line + i]` for every tap, in
+/// tap order (`-0.0 + w[0] a[0] + w[1] a[1] + ...`, as [`blur_axis`] sums), AVX2-wide
+/// where the CPU has it (bit-identical).
+fn across_rows(cur: &mut [f64], src: &[f64], w: &[f64], line: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { across_rows_avx2(cur, src, w, line) };
+    }
+    across_rows_body(cur, src, w, line)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn across_rows_avx2(cur: &mut [f64], src: &[f64], w: &[f64], line: usize) {
+    across_rows_body(cur, src, w, line)
+}
+
+#[inline(always)]
+fn across_rows_body(cur: &mut [f64], src: &[f64], w: &[f64], line: usize) {
+    let n = cur.len();
+    for (t, &wt) in w.iter().enumerate() {
+        for (a, &b) in cur.iter_mut().zip(&src[t * line..t * line + n]) {
+            *a += wt * b;
+        }
+    }
+}
+
+/// Append the SSIM map's values at `span` of the five moment maps to `out`.
+fn ssim_span(m: &[&Vec<f64>; 5], span: std::ops::Range<usize>, out: &mut Vec<f64>) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { ssim_span_avx2(m, span, out) };
+    }
+    ssim_span_body(m, span, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn ssim_span_avx2(m: &[&Vec<f64>; 5], span: std::ops::Range<usize>, out: &mut Vec<f64>) {
+    ssim_span_body(m, span, out)
+}
+
+#[inline(always)]
+fn ssim_span_body(m: &[&Vec<f64>; 5], span: std::ops::Range<usize>, out: &mut Vec<f64>) {
+    let [ux, uy, sxx, syy, sxy] = m.map(|v| &v[span.clone()]);
+    out.extend((0..span.len()).map(|i| ssim_at([ux[i], uy[i], sxx[i], syy[i], sxy[i]])));
 }
 
 /// Normalised 1-D Gaussian weights of `scipy.ndimage.gaussian_filter1d`:
@@ -179,6 +223,24 @@ fn reflect(i: isize, n: usize) -> usize {
 /// contiguous `inner`-long lines at a time (vectorised) instead of gathering a strided line
 /// per element, and only the `r` lines at each end need the reflection.
 pub fn blur_axis(src: &[f64], dims: [usize; 3], axis: usize, w: &[f64]) -> Vec<f64> {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { blur_axis_avx2(src, dims, axis, w) };
+    }
+    blur_axis_body(src, dims, axis, w)
+}
+
+/// [`blur_axis`] compiled for AVX2: the same operations in the same order on each value,
+/// 4 lanes wide instead of 2 (no fused multiply-add), so the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn blur_axis_avx2(src: &[f64], dims: [usize; 3], axis: usize, w: &[f64]) -> Vec<f64> {
+    blur_axis_body(src, dims, axis, w)
+}
+
+#[inline(always)]
+fn blur_axis_body(src: &[f64], dims: [usize; 3], axis: usize, w: &[f64]) -> Vec<f64> {
     let n = dims[axis];
     let inner: usize = dims[axis + 1..].iter().product();
     let r = w.len() / 2;

@@ -26,9 +26,72 @@ fn reflect(i: i64, n: usize) -> usize {
 }
 
 /// 1-D symmetric convolution of `pad` (length `out.len() + 2r`) into `out`, one tap at a
-/// time over the whole row (vectorises).
-#[inline]
+/// time over the whole row (vectorises). With AVX2 the same loop runs 4 lanes wide: the
+/// same operations in the same order on each value (no fused multiply-add), so the result
+/// is bit-identical to the SSE2 build.
 fn convolve_row(pad: &[f64], half: &[f64], out: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { convolve_row_avx2(pad, half, out) };
+    }
+    convolve_row_body(pad, half, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn convolve_row_avx2(pad: &[f64], half: &[f64], out: &mut [f64]) {
+    convolve_row_body(pad, half, out)
+}
+
+/// Output row `o = sum_j w_j (ra_j + rb_j)` of the vertical pass (`rows(j)` gives the two
+/// input rows of tap `j`), AVX2-wide where the CPU has it (bit-identical, as
+/// [`convolve_row`]).
+fn vertical_row<'a>(
+    c: &[f64],
+    half: &[f64],
+    rows: impl Fn(usize) -> (&'a [f64], &'a [f64]),
+    o: &mut [f64],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { vertical_row_avx2(c, half, rows, o) };
+    }
+    vertical_row_body(c, half, rows, o)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn vertical_row_avx2<'a>(
+    c: &[f64],
+    half: &[f64],
+    rows: impl Fn(usize) -> (&'a [f64], &'a [f64]),
+    o: &mut [f64],
+) {
+    vertical_row_body(c, half, rows, o)
+}
+
+#[inline(always)]
+fn vertical_row_body<'a>(
+    c: &[f64],
+    half: &[f64],
+    rows: impl Fn(usize) -> (&'a [f64], &'a [f64]),
+    o: &mut [f64],
+) {
+    for (v, &t) in o.iter_mut().zip(c) {
+        *v = half[0] * t;
+    }
+    for (j, &wj) in half.iter().enumerate().skip(1) {
+        let (ra, rb) = rows(j);
+        for ((v, &p), &q) in o.iter_mut().zip(ra).zip(rb) {
+            *v += wj * (p + q);
+        }
+    }
+}
+
+#[inline(always)]
+fn convolve_row_body(pad: &[f64], half: &[f64], out: &mut [f64]) {
     let r = half.len() - 1;
     let n = out.len();
     for (o, &p) in out.iter_mut().zip(&pad[r..r + n]) {
@@ -66,18 +129,13 @@ pub fn gaussian_blur(img: &Grey, sigma: f64) -> Grey {
     for y in 0..h {
         let o = &mut out[y * w..(y + 1) * w];
         let c = &tmp[y * w..(y + 1) * w];
-        for (v, &t) in o.iter_mut().zip(c) {
-            *v = half[0] * t;
-        }
-        for (j, &wj) in half.iter().enumerate().skip(1) {
+        let tmp = &tmp;
+        let rows = move |j: usize| {
             let a = reflect(y as i64 - j as i64, h);
             let b = reflect(y as i64 + j as i64, h);
-            let ra = &tmp[a * w..(a + 1) * w];
-            let rb = &tmp[b * w..(b + 1) * w];
-            for ((v, &p), &q) in o.iter_mut().zip(ra).zip(rb) {
-                *v += wj * (p + q);
-            }
-        }
+            (&tmp[a * w..(a + 1) * w], &tmp[b * w..(b + 1) * w])
+        };
+        vertical_row(c, half, rows, o);
     }
     Grey {
         width: w,
@@ -142,6 +200,64 @@ mod tests {
         let flat = gaussian_blur(&Grey::filled(9, 4, 0.3), 15.0);
         assert!(flat.data.iter().all(|v| (v - 0.3).abs() < 1e-12));
         assert_eq!(gaussian_kernel(15.0).len(), 121);
+    }
+
+    /// The blur as the plain loops compute it (scalar order per value, no target features):
+    /// the AVX2 path must give the same bits.
+    fn scalar_reference(img: &Grey, sigma: f64) -> Vec<f64> {
+        let k = gaussian_kernel(sigma);
+        let r = k.len() / 2;
+        let half = &k[r..];
+        let (w, h) = (img.width, img.height);
+        let mut tmp = vec![0.0; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let mut v = half[0] * img.data[y * w + x];
+                for (j, &wj) in half.iter().enumerate().skip(1) {
+                    let a = img.data[y * w + reflect(x as i64 - j as i64, w)];
+                    let b = img.data[y * w + reflect(x as i64 + j as i64, w)];
+                    v += wj * (a + b);
+                }
+                tmp[y * w + x] = v;
+            }
+        }
+        let mut out = vec![0.0; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let mut v = half[0] * tmp[y * w + x];
+                for (j, &wj) in half.iter().enumerate().skip(1) {
+                    let a = tmp[reflect(y as i64 - j as i64, h) * w + x];
+                    let b = tmp[reflect(y as i64 + j as i64, h) * w + x];
+                    v += wj * (a + b);
+                }
+                out[y * w + x] = v;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn wide_loops_give_the_scalar_bits() {
+        // Odd widths (vector tails), an image shorter than the radius, sigma 15 as used.
+        for (w, h, sigma) in [(37, 23, 15.0), (640, 9, 15.0), (5, 3, 1.3), (130, 71, 2.5)] {
+            let data: Vec<f64> = (0..w * h)
+                .map(|i| ((i as u64 * 2_654_435_761) % 1000) as f64 / 997.0)
+                .collect();
+            let img = Grey {
+                width: w,
+                height: h,
+                data,
+            };
+            let got = gaussian_blur(&img, sigma);
+            let want = scalar_reference(&img, sigma);
+            assert!(
+                got.data
+                    .iter()
+                    .zip(&want)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{w} x {h}, sigma {sigma}"
+            );
+        }
     }
 
     #[test]
