@@ -103,7 +103,9 @@ test-python-pkg: python build
 	SNOWKEY_BIN=$(abspath target/release/snowkey) $(PY) -m pytest -q python/tests
 
 # Reports (HTML with plots, JSON estimates) land in target/criterion.
-bench: setup models/vit_dpt_like.onnx
+# The benches are the snowkey-benches crate (benches/Cargo.toml); `build` brings the CLI binary
+# the file-to-file benches run.
+bench: build models/vit_dpt_like.onnx
 	ORT_DYLIB_PATH="$(ORT_LIB)" cargo bench --bench '*'
 
 # Every bench once, briefly, through criterion's analysis, plots and reports (CI runs it;
@@ -112,7 +114,7 @@ bench: setup models/vit_dpt_like.onnx
 # (CRITERION_HOME), so that a smoke run never becomes the baseline `make bench` compares to.
 # 1000 bootstrap resamples instead of 100 000: the same analysis and plots (the plots' KDEs
 # of 100 000 resamples took ~4 s of every bench's ~5 s).
-bench-smoke: setup models/vit_dpt_smoke.onnx
+bench-smoke: build models/vit_dpt_smoke.onnx
 	ORT_DYLIB_PATH="$(ORT_LIB)" SNOWKEY_BENCH_SCALE=0.05 CRITERION_HOME=$(abspath target/criterion-smoke) \
 	  cargo bench --bench '*' -- --warm-up-time 0.05 --measurement-time 0.1 --sample-size 10 \
 	  --nresamples 1000

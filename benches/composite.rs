@@ -256,7 +256,7 @@ fn cli_file_to_file(c: &mut Criterion) {
     use snowkey::io::dsec::{DsecWriteOptions, DsecWriter};
     let dir = tempfile::tempdir().expect("temp dir");
     let lum_path = dir.path().join("lum.png");
-    let exe = env!("CARGO_BIN_EXE_snowkey");
+    let exe = &report::snowkey_bin();
     let mut g = c.benchmark_group("composite_640x480_wall");
     g.sample_size(10);
     let d = data();

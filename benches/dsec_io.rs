@@ -68,7 +68,7 @@ fn bench_file() -> PathBuf {
     } else {
         format!("synth_{n}.h5")
     };
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
         .join("target/dsec_bench")
         .join(name);
     if !p.exists() {

@@ -176,7 +176,7 @@ fn cpu_time_per_frame(
 
 fn python() -> String {
     std::env::var("SNOWKEY_PYTHON").unwrap_or_else(|_| {
-        let v = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+        let v = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join(".venv/bin/python");
         if v.is_file() {
             v.display().to_string()
         } else {
@@ -186,7 +186,7 @@ fn python() -> String {
 }
 
 fn dpt_like_model() -> PathBuf {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
     let (file, blocks) = if report::smoke() {
         ("models/vit_dpt_smoke.onnx", "1")
     } else {

@@ -7,7 +7,7 @@ pub fn fixtures() -> Option<PathBuf> {
     if let Some(p) = std::env::var_os("SNOWKEY_FIXTURES") {
         return Some(PathBuf::from(p));
     }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
     [
         root.join("../shared/fixtures"),
         root.join("../../shared/fixtures"),

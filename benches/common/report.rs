@@ -52,3 +52,21 @@ pub fn full_run<M: Measurement>(g: &mut BenchmarkGroup<'_, M>, samples: usize, s
             .measurement_time(Duration::from_secs(secs));
     }
 }
+
+/// The `snowkey` binary of the same build: `target/<profile>/snowkey`, next to the `deps/`
+/// folder this bench runs from (the benches are a crate of their own, so Cargo does not
+/// build the root package's binary for them; `make bench` and `make bench-smoke` do).
+pub fn snowkey_bin() -> std::path::PathBuf {
+    let exe = std::env::current_exe().expect("the bench's own path");
+    let bin = exe
+        .parent()
+        .and_then(|deps| deps.parent())
+        .map(|profile| profile.join("snowkey"))
+        .expect("the bench runs from target/<profile>/deps");
+    assert!(
+        bin.is_file(),
+        "{}: missing; build it first (`cargo build --release --bin snowkey`, as `make bench` does)",
+        bin.display()
+    );
+    bin
+}
