@@ -141,6 +141,37 @@ where
     sum / count as f64
 }
 
+/// Longest last axis blurred through planes by [`small_last_axis`] (the colour axis, 3).
+const SMALL_AXIS: usize = 8;
+
+/// The blur along a short last axis (`n` values per line, e.g. the 3 colours of a pixel):
+/// each line's values are copied into `n` planes, each output value is then the same sum
+/// `-0.0 + w[0] s[m_0] + w[1] s[m_1] + ...` in the same order as the per-line loop, computed
+/// for all lines at once (plane by plane, so it vectorises), and written back interleaved.
+#[inline(always)]
+fn small_last_axis(src: &[f64], n: usize, w: &[f64], map: &[usize], out: &mut [f64]) {
+    let lines = src.len() / n;
+    let mut planes = vec![0.0; n * lines];
+    for (j, line) in src.chunks_exact(n).enumerate() {
+        for (c, &v) in line.iter().enumerate() {
+            planes[c * lines + j] = v;
+        }
+    }
+    let mut acc = vec![-0.0; lines];
+    for k in 0..n {
+        acc.fill(-0.0);
+        for (wt, &m) in w.iter().zip(&map[k..k + w.len()]) {
+            let plane = &planes[m * lines..(m + 1) * lines];
+            for (a, &b) in acc.iter_mut().zip(plane) {
+                *a += wt * b;
+            }
+        }
+        for (line, &a) in out.chunks_exact_mut(n).zip(&acc) {
+            line[k] = a;
+        }
+    }
+}
+
 /// The blur across rows of a strip: `cur[i] += w[t] src[t * line + i]` for every tap, in
 /// tap order (`-0.0 + w[0] a[0] + w[1] a[1] + ...`, as [`blur_axis`] sums), AVX2-wide
 /// where the CPU has it (bit-identical).
@@ -251,6 +282,10 @@ fn blur_axis_body(src: &[f64], dims: [usize; 3], axis: usize, w: &[f64]) -> Vec<
     let map: Vec<usize> = (-(r as isize)..(n + r) as isize)
         .map(|i| reflect(i, n))
         .collect();
+    if inner == 1 && n <= SMALL_AXIS {
+        small_last_axis(src, n, w, &map, &mut out);
+        return out;
+    }
     if inner == 1 {
         for (s, d) in src.chunks_exact(n).zip(out.chunks_exact_mut(n)) {
             for (k, o) in d.iter_mut().enumerate() {
@@ -348,6 +383,8 @@ mod tests {
             [2, 2, 2],
             [13, 12, 3],
             [30, 14, 3],
+            [3, 2, 11],
+            [4, 3, 8],
         ] {
             let src: Vec<f64> = (0..dims.iter().product::<usize>())
                 .map(|_| {
