@@ -1,6 +1,6 @@
 """Figures of the Python package (docs/performance.md, issue 13).
 
-    python scripts/python_bench.py [--out DIR] [--rounds N]
+    python scripts/python_bench.py [--out DIR] [--rounds N] [--passes P]
 
 (a) `snowkey.Dataset(recipe, "train")[i]` (hashes=False, as in a training loop; also with
     metrics=False) in this process, and in `multiprocessing` pools of 1 and 2 forked workers
@@ -12,7 +12,9 @@
 (b) Call overhead: `snowkey.composite` on ~10 k events (5 k background + 5 k snow from the
     DSEC fixture) against `snowkey::composite::composite` timed in-process by
     `cargo run --release --example composite_call` on the same windows.
-Measurements alternate within each round; the script prints per-round rates and ratios.
+Measurements alternate within each round, each over P passes of the samples (default 5:
+about a second each; a single pass of 4 samples lasted ~0.2 s for the file loader, whose
+rate then came out 30-40 % low); the script prints per-round rates and ratios.
 Needs the release binary (target/release/snowkey), the installed package, h5py, Pillow.
 """
 import argparse
@@ -79,7 +81,7 @@ def rate(fn, n):
     return n / (time.perf_counter() - t), (time.process_time() - c) / n
 
 
-def bench_dataset(out: pathlib.Path, rounds: int):
+def bench_dataset(out: pathlib.Path, rounds: int, passes: int):
     recipe = out.parent / "bench.toml"
     recipe.write_text(reduced_recipe())
     if not (out / "manifest.json").exists():
@@ -94,6 +96,8 @@ def bench_dataset(out: pathlib.Path, rounds: int):
     ds = snowkey.Dataset(recipe, "train", cache=out, hashes=False, metrics=False)
     names = ds.names()
     n = len(ds)
+    for s, m in names:  # warm the file loader too (h5py and Pillow's first calls, page cache)
+        load_files(out, s, m)
     print(f"(a) {n} train samples, 640 x 480; samples/s per round (CPU s per sample, this process)")
     ctx = mp.get_context("fork")
     with ctx.Pool(1, initializer=_init, initargs=(ds,)) as p1, \
@@ -102,11 +106,13 @@ def bench_dataset(out: pathlib.Path, rounds: int):
         p2.map(_get, range(n))
         rows = []
         for r in range(rounds):
-            f, fc = rate(lambda: [load_files(out, s, m) for s, m in names], n)
-            a, ac = rate(lambda: [full[i] for i in range(n)], n)
-            b, bc = rate(lambda: [ds[i] for i in range(n)], n)
-            w1, _ = rate(lambda: p1.map(_get, range(n), chunksize=1), n)
-            w2, _ = rate(lambda: p2.map(_get, range(n), chunksize=1), n)
+            each = [i for _ in range(passes) for i in range(n)]
+            k = len(each)
+            f, fc = rate(lambda: [load_files(out, *names[i]) for i in each], k)
+            a, ac = rate(lambda: [full[i] for i in each], k)
+            b, bc = rate(lambda: [ds[i] for i in each], k)
+            w1, _ = rate(lambda: p1.map(_get, each, chunksize=1), k)
+            w2, _ = rate(lambda: p2.map(_get, each, chunksize=1), k)
             rows.append((f, a, b, w1, w2, fc, ac, bc))
             print(f"  round {r}: files {f:.2f} ({fc:.3f})  on-the-fly {a:.2f} ({ac:.3f})"
                   f"  metrics=False {b:.2f} ({bc:.3f})  pool(1) {w1:.2f}  pool(2) {w2:.2f}"
@@ -154,12 +160,13 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="/tmp/snowkey-python-bench/out", help="generated dataset (reused if present)")
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--passes", type=int, default=5, help="passes over the samples per measurement")
     a = ap.parse_args()
     out = pathlib.Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     bench_call(a.rounds)
-    bench_dataset(out, a.rounds)
+    bench_dataset(out, a.rounds, a.passes)
     print(f"load average {os.getloadavg()[0]:.1f}")
 
 
