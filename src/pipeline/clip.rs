@@ -122,8 +122,8 @@ impl ClipEvents {
         };
         let (data, found, first, last) = if is_dsec_h5(path)? {
             let f = DsecEventFile::open(path)?;
-            let found = (Some(f.sensor_size()), f.first_t(), f.last_t());
-            (ClipData::Dsec(Box::new(f)), found.0, found.1, found.2)
+            let (found, first, last) = (Some(f.sensor_size()), f.first_t(), f.last_t());
+            (ClipData::Dsec(Box::new(f)), found, first, last)
         } else {
             let mut src = crate::io::open_events(path, &opts)?;
             let (mut first, mut last) = (None, None);
