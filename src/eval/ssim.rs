@@ -7,6 +7,7 @@
 //! (truncate 3.5, radius 5) and averages the map without a 5-pixel border.
 
 use super::{eval_rows, Conventions, EvalError, ImageF64};
+use multiversion::multiversion;
 use rayon::prelude::*;
 
 const SIGMA: f64 = 1.5;
@@ -173,25 +174,10 @@ fn small_last_axis(src: &[f64], n: usize, w: &[f64], map: &[usize], out: &mut [f
 }
 
 /// The blur across rows of a strip: `cur[i] += w[t] src[t * line + i]` for every tap, in
-/// tap order (`-0.0 + w[0] a[0] + w[1] a[1] + ...`, as [`blur_axis`] sums), AVX2-wide
-/// where the CPU has it (bit-identical).
+/// tap order (`-0.0 + w[0] a[0] + w[1] a[1] + ...`, as [`blur_axis`] sums); AVX2-wide where
+/// the CPU has it, as [`blur_axis`].
+#[multiversion(targets("x86_64+avx2"))]
 fn across_rows(cur: &mut [f64], src: &[f64], w: &[f64], line: usize) {
-    #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2 (checked just above).
-        return unsafe { across_rows_avx2(cur, src, w, line) };
-    }
-    across_rows_body(cur, src, w, line)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn across_rows_avx2(cur: &mut [f64], src: &[f64], w: &[f64], line: usize) {
-    across_rows_body(cur, src, w, line)
-}
-
-#[inline(always)]
-fn across_rows_body(cur: &mut [f64], src: &[f64], w: &[f64], line: usize) {
     let n = cur.len();
     for (t, &wt) in w.iter().enumerate() {
         for (a, &b) in cur.iter_mut().zip(&src[t * line..t * line + n]) {
@@ -200,24 +186,10 @@ fn across_rows_body(cur: &mut [f64], src: &[f64], w: &[f64], line: usize) {
     }
 }
 
-/// Append the SSIM map's values at `span` of the five moment maps to `out`.
+/// Append the SSIM map's values at `span` of the five moment maps to `out`; AVX2-wide where
+/// the CPU has it, as [`blur_axis`].
+#[multiversion(targets("x86_64+avx2"))]
 fn ssim_span(m: &[&Vec<f64>; 5], span: std::ops::Range<usize>, out: &mut Vec<f64>) {
-    #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2 (checked just above).
-        return unsafe { ssim_span_avx2(m, span, out) };
-    }
-    ssim_span_body(m, span, out)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn ssim_span_avx2(m: &[&Vec<f64>; 5], span: std::ops::Range<usize>, out: &mut Vec<f64>) {
-    ssim_span_body(m, span, out)
-}
-
-#[inline(always)]
-fn ssim_span_body(m: &[&Vec<f64>; 5], span: std::ops::Range<usize>, out: &mut Vec<f64>) {
     let [ux, uy, sxx, syy, sxy] = m.map(|v| &v[span.clone()]);
     out.extend((0..span.len()).map(|i| ssim_at([ux[i], uy[i], sxx[i], syy[i], sxy[i]])));
 }
@@ -252,26 +224,11 @@ fn reflect(i: isize, n: usize) -> usize {
 /// w[1] a[1] + ...` over its reflected line, in weight order, as a per-element correlation
 /// computes it (bit-identical to it); along the rows and columns the sums run over whole
 /// contiguous `inner`-long lines at a time (vectorised) instead of gathering a strided line
-/// per element, and only the `r` lines at each end need the reflection.
+/// per element, and only the `r` lines at each end need the reflection. Also compiled for
+/// AVX2 and chosen at run time (`multiversion`): the same operations in the same order on
+/// each value, 4 lanes wide instead of 2 (no fused multiply-add), so the same bits (tested).
+#[multiversion(targets("x86_64+avx2"))]
 pub fn blur_axis(src: &[f64], dims: [usize; 3], axis: usize, w: &[f64]) -> Vec<f64> {
-    #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2 (checked just above).
-        return unsafe { blur_axis_avx2(src, dims, axis, w) };
-    }
-    blur_axis_body(src, dims, axis, w)
-}
-
-/// [`blur_axis`] compiled for AVX2: the same operations in the same order on each value,
-/// 4 lanes wide instead of 2 (no fused multiply-add), so the same bits.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn blur_axis_avx2(src: &[f64], dims: [usize; 3], axis: usize, w: &[f64]) -> Vec<f64> {
-    blur_axis_body(src, dims, axis, w)
-}
-
-#[inline(always)]
-fn blur_axis_body(src: &[f64], dims: [usize; 3], axis: usize, w: &[f64]) -> Vec<f64> {
     let n = dims[axis];
     let inner: usize = dims[axis + 1..].iter().product();
     let r = w.len() / 2;

@@ -2,6 +2,7 @@
 //! sample is repeated, `d c b a | a b c d | d c b a`), kernel radius `ceil(4 sigma)`.
 
 use super::Grey;
+use multiversion::multiversion;
 
 /// Normalised Gaussian taps `w[-r..=r]`, `r = ceil(4 sigma)`; `[1]` for `sigma <= 0`.
 pub fn gaussian_kernel(sigma: f64) -> Vec<f64> {
@@ -26,72 +27,11 @@ fn reflect(i: i64, n: usize) -> usize {
 }
 
 /// 1-D symmetric convolution of `pad` (length `out.len() + 2r`) into `out`, one tap at a
-/// time over the whole row (vectorises). With AVX2 the same loop runs 4 lanes wide: the
-/// same operations in the same order on each value (no fused multiply-add), so the result
-/// is bit-identical to the SSE2 build.
+/// time over the whole row (vectorises). Also compiled for AVX2 and chosen at run time
+/// (`multiversion`): the same operations in the same order on each value, 4 lanes wide
+/// instead of 2 (no fused multiply-add), so the result is bit-identical (tested).
+#[multiversion(targets("x86_64+avx2"))]
 fn convolve_row(pad: &[f64], half: &[f64], out: &mut [f64]) {
-    #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2 (checked just above).
-        return unsafe { convolve_row_avx2(pad, half, out) };
-    }
-    convolve_row_body(pad, half, out)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn convolve_row_avx2(pad: &[f64], half: &[f64], out: &mut [f64]) {
-    convolve_row_body(pad, half, out)
-}
-
-/// Output row `o = sum_j w_j (ra_j + rb_j)` of the vertical pass (`rows(j)` gives the two
-/// input rows of tap `j`), AVX2-wide where the CPU has it (bit-identical, as
-/// [`convolve_row`]).
-fn vertical_row<'a>(
-    c: &[f64],
-    half: &[f64],
-    rows: impl Fn(usize) -> (&'a [f64], &'a [f64]),
-    o: &mut [f64],
-) {
-    #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2 (checked just above).
-        return unsafe { vertical_row_avx2(c, half, rows, o) };
-    }
-    vertical_row_body(c, half, rows, o)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn vertical_row_avx2<'a>(
-    c: &[f64],
-    half: &[f64],
-    rows: impl Fn(usize) -> (&'a [f64], &'a [f64]),
-    o: &mut [f64],
-) {
-    vertical_row_body(c, half, rows, o)
-}
-
-#[inline(always)]
-fn vertical_row_body<'a>(
-    c: &[f64],
-    half: &[f64],
-    rows: impl Fn(usize) -> (&'a [f64], &'a [f64]),
-    o: &mut [f64],
-) {
-    for (v, &t) in o.iter_mut().zip(c) {
-        *v = half[0] * t;
-    }
-    for (j, &wj) in half.iter().enumerate().skip(1) {
-        let (ra, rb) = rows(j);
-        for ((v, &p), &q) in o.iter_mut().zip(ra).zip(rb) {
-            *v += wj * (p + q);
-        }
-    }
-}
-
-#[inline(always)]
-fn convolve_row_body(pad: &[f64], half: &[f64], out: &mut [f64]) {
     let r = half.len() - 1;
     let n = out.len();
     for (o, &p) in out.iter_mut().zip(&pad[r..r + n]) {
@@ -101,6 +41,24 @@ fn convolve_row_body(pad: &[f64], half: &[f64], out: &mut [f64]) {
         let (a, b) = (&pad[r - j..r - j + n], &pad[r + j..r + j + n]);
         for ((o, &p), &q) in out.iter_mut().zip(a).zip(b) {
             *o += w * (p + q);
+        }
+    }
+}
+
+/// Row `y` of the vertical pass: `o = sum_j w_j (tmp[y - j] + tmp[y + j])`, rows reflected
+/// (`w`-long rows of an `h`-row plane); AVX2-wide where the CPU has it, as [`convolve_row`].
+#[multiversion(targets("x86_64+avx2"))]
+fn vertical_row(tmp: &[f64], size: (usize, usize), y: usize, half: &[f64], o: &mut [f64]) {
+    let (w, h) = size;
+    for (v, &t) in o.iter_mut().zip(&tmp[y * w..(y + 1) * w]) {
+        *v = half[0] * t;
+    }
+    for (j, &wj) in half.iter().enumerate().skip(1) {
+        let a = reflect(y as i64 - j as i64, h);
+        let b = reflect(y as i64 + j as i64, h);
+        let (ra, rb) = (&tmp[a * w..(a + 1) * w], &tmp[b * w..(b + 1) * w]);
+        for ((v, &p), &q) in o.iter_mut().zip(ra).zip(rb) {
+            *v += wj * (p + q);
         }
     }
 }
@@ -127,15 +85,7 @@ pub fn gaussian_blur(img: &Grey, sigma: f64) -> Grey {
     // Vertical pass, row by row (cache friendly): out[y] = sum_j w_j (tmp[y-j] + tmp[y+j]).
     let mut out = vec![0.0; w * h];
     for y in 0..h {
-        let o = &mut out[y * w..(y + 1) * w];
-        let c = &tmp[y * w..(y + 1) * w];
-        let tmp = &tmp;
-        let rows = move |j: usize| {
-            let a = reflect(y as i64 - j as i64, h);
-            let b = reflect(y as i64 + j as i64, h);
-            (&tmp[a * w..(a + 1) * w], &tmp[b * w..(b + 1) * w])
-        };
-        vertical_row(c, half, rows, o);
+        vertical_row(&tmp, (w, h), y, half, &mut out[y * w..(y + 1) * w]);
     }
     Grey {
         width: w,
