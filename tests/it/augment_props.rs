@@ -24,16 +24,23 @@ fn sim() -> impl Strategy<Value = Similarity> {
     })
 }
 
+/// Up to `n` time-sorted events from `t0` on, consecutive times `0..max_dt` µs apart.
+fn stream(max_dt: i64, n: usize, t0: i64) -> impl Strategy<Value = Events> {
+    prop::collection::vec((0..max_dt, 0..SRC.width, 0..SRC.height, 0u8..2), 0..n).prop_map(
+        move |v| {
+            let mut t = t0;
+            let mut ev = Events::new();
+            for (dt, x, y, p) in v {
+                t += dt;
+                ev.push(x, y, t, p);
+            }
+            ev
+        },
+    )
+}
+
 fn source_stream() -> impl Strategy<Value = Events> {
-    prop::collection::vec((0i64..300, 0..SRC.width, 0..SRC.height, 0u8..2), 0..200).prop_map(|v| {
-        let mut t = 0;
-        let mut ev = Events::new();
-        for (dt, x, y, p) in v {
-            t += dt;
-            ev.push(x, y, t, p);
-        }
-        ev
-    })
+    stream(300, 200, 0)
 }
 
 fn augment() -> impl Strategy<Value = SnowAugment> {
@@ -54,15 +61,7 @@ fn augment() -> impl Strategy<Value = SnowAugment> {
 
 /// Events with many equal times (dt of 0..3 µs), as in a dense snowfall.
 fn dense_stream() -> impl Strategy<Value = Events> {
-    prop::collection::vec((0i64..3, 0..SRC.width, 0..SRC.height, 0u8..2), 0..400).prop_map(|v| {
-        let mut t = 12_345;
-        let mut ev = Events::new();
-        for (dt, x, y, p) in v {
-            t += dt;
-            ev.push(x, y, t, p);
-        }
-        ev
-    })
+    stream(3, 400, 12_345)
 }
 
 proptest! {
