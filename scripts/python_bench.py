@@ -162,6 +162,9 @@ def main():
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--passes", type=int, default=5, help="passes over the samples per measurement")
     a = ap.parse_args()
+    for name in ("rounds", "passes"):
+        if getattr(a, name) < 1:
+            ap.error(f"--{name} {getattr(a, name)}: must be at least 1")
     out = pathlib.Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
