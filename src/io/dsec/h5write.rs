@@ -112,8 +112,12 @@ impl FromStr for Compression {
 const BATCH_CHUNKS: usize = 32;
 
 /// Compressed batches not yet written, at most this many per file (then the writer waits
-/// for the oldest): bounds the memory of the batches in flight (~2 MB each).
-const MAX_PENDING: usize = 8;
+/// for the oldest): bounds the memory of the batches in flight (~2 MB each). With 8, a
+/// loaded machine (compression jobs waiting for a core) kept ~10 MB more in flight than an
+/// idle one (`composite` on 1.8e7 events: 76-80 MB instead of 67 MB); with 4, 68-69 MB
+/// loaded. Speed, alternating runs: file-to-file `composite` bench 686-739 ms against
+/// 708-720 ms with 8; `convert` of 8 s of simulated snow 1.29-1.41 s against 1.27-1.37 s.
+const MAX_PENDING: usize = 4;
 
 /// The batches of the columns of one file on their way to libhdf5, in the order the
 /// columns handed them over: batches are compressed on the rayon pool while the caller
