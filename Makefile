@@ -33,11 +33,13 @@ apt:
 
 venv: $(VENV)/.done
 
+# --no-compile: Python byte-compiles a module when it is first imported instead of pip
+# compiling all ~5 000 files of scipy, scikit-image, onnx, ... up front (11 s -> 4.5 s).
 $(VENV)/.done: py/requirements.txt
 	@echo "== creating the Python venv in $(VENV): h5py, onnxruntime, cmake, ... (pip, ~1-2 min)"
 	python3 -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
-	$(PIP) install -q -r py/requirements.txt
+	$(PIP) install -q --no-compile -r py/requirements.txt
 	touch $@
 
 build: setup

@@ -14,6 +14,8 @@ fn main() -> std::process::ExitCode {
     }
     #[cfg(unix)]
     fpe_guard::install();
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    tune_allocator();
     let args = cli::Cli::parse();
     match cli::run(args) {
         Ok(()) => std::process::ExitCode::SUCCESS,
@@ -21,6 +23,24 @@ fn main() -> std::process::ExitCode {
             eprintln!("error: {}", message(&e));
             std::process::ExitCode::from(1)
         }
+    }
+}
+
+/// glibc's malloc serves every block of 128 KiB or more with its own `mmap` and unmaps it
+/// on `free` (the threshold adapts upwards only slowly), and gives the top of the heap back
+/// at 128 KiB free: a sample's frames, event columns and voxel grids (1-20 MB each, made and
+/// dropped per sample) were then faulted in afresh, page by page, every time. Blocks up to
+/// 32 MiB now come from the heap, and up to 64 MiB of free heap stays mapped for the next
+/// sample: a `generate` of the fixture recipe spends half the system time (0.45 -> 0.23 s)
+/// for ~30 % more peak RSS (docs/performance.md, "Allocator"). Process-wide, so the binary
+/// sets it, not the library (the Python package leaves the interpreter's malloc alone).
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn tune_allocator() {
+    // SAFETY: mallopt only changes two malloc parameters; called once at start-up, before
+    // any other thread exists. A refused value (returns 0) leaves glibc's default.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 64 << 20);
     }
 }
 
