@@ -251,12 +251,42 @@ pub fn apply_layer_into(
     t_seq: i64,
     out: &mut Events,
 ) -> usize {
+    place_into(ev, range, src, target, aug, layer, t_seq, Keep::All, out)
+}
+
+/// Which of the placed events [`place_into`] appends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Keep {
+    /// Every event that lands inside the target.
+    All,
+    /// All but the ON events (polarity 1), which are placed (and counted) but dropped.
+    Off,
+}
+
+/// [`apply_layer_into`], appending only the events `keep` selects. Returns how many events
+/// land inside the target, appended or not (so that a caller's count of the events that
+/// left the target stays the same whatever it keeps).
+#[allow(clippy::too_many_arguments)]
+pub fn place_into(
+    ev: &Events,
+    range: std::ops::Range<usize>,
+    src: SensorSize,
+    target: SensorSize,
+    aug: &SnowAugment,
+    layer: usize,
+    t_seq: i64,
+    keep: Keep,
+    out: &mut Events,
+) -> usize {
     let Some(l) = aug.layers.get(layer) else {
         return 0;
     };
     let h = placement(src, target, &l.jitter);
-    let before = out.len();
     out.reserve(range.len());
+    let mut inside = 0;
+    // `Keep::Off` drops exactly the ONs (polarity 1); anything else still reaches the
+    // compositor's input checks.
+    let all = keep == Keep::All;
     // A similarity placement (every placement `placement` builds) has the last row
     // (0, 0, 1) exactly, so `w` is exactly 1 and dividing by it changes nothing: the
     // affine loop skips the two divisions per event and gives the same pixels.
@@ -266,17 +296,23 @@ pub fn apply_layer_into(
     if placement::is_affine(&h) {
         for_each_placed(ev, range, src, aug.flip, |i, x, y| {
             if let Some((u, v)) = placement::place_affine(&h, x, y, target) {
-                out.push(u, v, map.of(ev.t[i]), ev.p[i]);
+                inside += 1;
+                if all || ev.p[i] != 1 {
+                    out.push(u, v, map.of(ev.t[i]), ev.p[i]);
+                }
             }
         });
     } else {
         for_each_placed(ev, range, src, aug.flip, |i, x, y| {
             if let Some((u, v)) = place(&h, x, y, target) {
-                out.push(u, v, map.of(ev.t[i]), ev.p[i]);
+                inside += 1;
+                if all || ev.p[i] != 1 {
+                    out.push(u, v, map.of(ev.t[i]), ev.p[i]);
+                }
             }
         });
     }
-    out.len() - before
+    inside
 }
 
 /// [`time_map`] with the last source time and its image remembered.

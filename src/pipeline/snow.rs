@@ -8,7 +8,7 @@ use super::clip::RangeReader;
 use super::plan::SequencePlan;
 use super::sources::ClipEvents;
 use super::PipelineError;
-use crate::augment::{self, LayerAugment, Similarity, SnowAugment};
+use crate::augment::{self, Keep, LayerAugment, Similarity, SnowAugment};
 use crate::dataset::meta::SnowRef;
 use crate::events::{Events, Micros, SensorSize};
 use crate::recipe::seed;
@@ -136,6 +136,8 @@ pub struct SnowStream<'a> {
     /// Per layer, placed events not returned yet.
     pending: Vec<Events>,
     outside: u64,
+    /// ON events placed after this output µs are dropped (see [`SnowStream::drop_ons_after`]).
+    ons_until: i64,
 }
 
 impl<'a> SnowStream<'a> {
@@ -175,7 +177,16 @@ impl<'a> SnowStream<'a> {
             span: (a, b),
             ranges,
             outside: 0,
+            ons_until: i64::MAX,
         })
+    }
+
+    /// From now on, drop the ON events placed after output µs `t` (they still count in
+    /// [`SnowStream::outside`]). For a caller to whom no ON after `t` matters: the pairing
+    /// of §4 looks back from an OFF to earlier ONs, never forward, so the OFFs after `t`
+    /// still close and extend the ONs up to `t` exactly as before.
+    pub fn drop_ons_after(&mut self, t: Micros) {
+        self.ons_until = t.0;
     }
 
     /// The source range read per layer.
@@ -224,17 +235,27 @@ impl<'a> SnowStream<'a> {
                 let tm = |t: i64| augment::time_map(t, o, s, self.t_seq);
                 let i0 = ev.t.partition_point(|&t| tm(t) < a.0);
                 let i1 = ev.t.partition_point(|&t| tm(t) <= b.0).max(i0);
-                let placed = augment::apply_layer_into(
-                    &ev,
-                    i0..i1,
-                    self.src,
-                    self.dst,
-                    &self.aug,
-                    li,
-                    self.t_seq,
-                    &mut self.pending[li],
-                );
-                self.outside += (i1 - i0 - placed) as u64;
+                // From `ik` on, the ONs are dropped (`drop_ons_after`).
+                let ik =
+                    ev.t.partition_point(|&t| tm(t) <= self.ons_until)
+                        .clamp(i0, i1);
+                let mut inside = 0;
+                for (r, keep) in [(i0..ik, Keep::All), (ik..i1, Keep::Off)] {
+                    if !r.is_empty() {
+                        inside += augment::place_into(
+                            &ev,
+                            r,
+                            self.src,
+                            self.dst,
+                            &self.aug,
+                            li,
+                            self.t_seq,
+                            keep,
+                            &mut self.pending[li],
+                        );
+                    }
+                }
+                self.outside += (i1 - i0 - inside) as u64;
                 self.pos[li] = p1;
             }
             // Events still to come from this layer map to `tm(p1)` or later.

@@ -61,6 +61,14 @@ pub fn composite_pieces(
     let end = Micros(b.0.saturating_add(1));
     let piece = piece_us.max(1);
     let first_end = Micros(a.0.saturating_add(piece)).min(end);
+    // No ON after `max(W1, t1) + w` matters: its interval starts after both the window and
+    // the exposure, and the pairing looks back from an OFF, never forward (the OFFs up to
+    // `b` still close and extend the earlier ONs). A sixth of a sample's snow, whose
+    // holding and pairing cost ~4 % of a sample (docs/performance.md).
+    let (e0, e1) = spans.exposure;
+    snow.drop_ons_after(Micros(
+        w1.0.max(e1.0).saturating_add(params.overlap_window_us),
+    ));
     let mut sn = snow.next((first_end < end).then_some(first_end))?;
     // What the compositor and the matte hold, estimated from the first piece's rate, is
     // reserved once (no regrowth, which would copy the buffers and leave holes behind).
@@ -69,7 +77,6 @@ pub fn composite_pieces(
     let look_ahead = params
         .overlap_window_us
         .saturating_add(params.max_occlusion_us);
-    let (e0, e1) = spans.exposure;
     if e1 <= e0 {
         return Err(crate::render::RenderError::Exposure { t0: e0.0, t1: e1.0 }.into());
     }

@@ -5,8 +5,8 @@ use proptest::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use snowkey::augment::{
-    apply, apply_layer, base_placement, place, placement, time_map, time_scale_f, AugmentBounds,
-    LayerAugment, LayerMerge, Similarity, SnowAugment,
+    apply, apply_layer, base_placement, place, place_into, placement, time_map, time_scale_f,
+    AugmentBounds, Keep, LayerAugment, LayerMerge, Similarity, SnowAugment,
 };
 use snowkey::{Events, SensorSize};
 
@@ -81,6 +81,22 @@ proptest! {
                 }
             }
             prop_assert_eq!(got, want);
+        }
+    }
+
+    /// `Keep::Off` appends exactly the non-ON events of the full placement, in order, and
+    /// counts the events inside the target as `Keep::All` does (ONs included).
+    #[test]
+    fn placing_without_the_ons_drops_exactly_the_ons(ev in dense_stream(), aug in augment()) {
+        for l in 0..aug.layers.len() {
+            let all = apply_layer(&ev, SRC, DST, &aug, l, 1_000_000);
+            let mut offs = Events::new();
+            let inside =
+                place_into(&ev, 0..ev.len(), SRC, DST, &aug, l, 1_000_000, Keep::Off, &mut offs);
+            prop_assert_eq!(inside, all.len());
+            let mut want = all.clone();
+            want.retain_by_index(|i| all.p[i] != 1);
+            prop_assert_eq!(offs, want);
         }
     }
 
