@@ -43,7 +43,7 @@ $(VENV)/.done: py/requirements.txt
 	touch $@
 
 build: setup
-	@[ -x target/release/snowkey ] || echo "== first build of snowkey (release): ~300 crates and HDF5 2.2.0 from source (~6-8 min on 2 idle cores, HDF5's cmake build ~3-4 min of it; much longer on a loaded machine)"
+	@[ -x target/release/snowkey ] || echo "== first build of snowkey (release): ~300 crates and HDF5 2.2.0 from source (2.5 min on a fast idle 2-core machine, 6-8 min on a slow one, HDF5's cmake build about half of it; longer on a loaded machine)"
 	cargo build --release --bin snowkey
 
 demo: build
