@@ -234,24 +234,18 @@ pub fn apply_layer(
     t_seq: i64,
 ) -> Events {
     let mut out = Events::new();
-    apply_layer_into(ev, 0..ev.len(), src, target, aug, layer, t_seq, &mut out);
+    place_into(
+        ev,
+        0..ev.len(),
+        src,
+        target,
+        aug,
+        layer,
+        t_seq,
+        Keep::All,
+        &mut out,
+    );
     out
-}
-
-/// [`apply_layer`] on the events `ev[range]`, appended to `out` (no copy of the input
-/// range, no intermediate batch). Returns how many were appended.
-#[allow(clippy::too_many_arguments)]
-pub fn apply_layer_into(
-    ev: &Events,
-    range: std::ops::Range<usize>,
-    src: SensorSize,
-    target: SensorSize,
-    aug: &SnowAugment,
-    layer: usize,
-    t_seq: i64,
-    out: &mut Events,
-) -> usize {
-    place_into(ev, range, src, target, aug, layer, t_seq, Keep::All, out)
 }
 
 /// Which of the placed events [`place_into`] appends.
@@ -263,7 +257,8 @@ pub enum Keep {
     Off,
 }
 
-/// [`apply_layer_into`], appending only the events `keep` selects. Returns how many events
+/// [`apply_layer`] on the events `ev[range]`, appended to `out` (no copy of the input
+/// range, no intermediate batch), only the events `keep` selects. Returns how many events
 /// land inside the target, appended or not (so that a caller's count of the events that
 /// left the target stays the same whatever it keeps).
 #[allow(clippy::too_many_arguments)]
